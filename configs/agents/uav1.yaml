@@ -1,0 +1,28 @@
+# Per-agent config for uav1: the file a team edits on competition day.
+id: uav1
+type: uav
+mavlink:
+  url: udpout://127.0.0.1:14541   # how mortar reaches the vehicle (udpout/udpin/tcp/serial)
+  system_id: 1
+  component_id: 1
+autopilot: px4                 # px4 (default) or ardupilot
+motion:
+  speed: 2.0                   # planning speed, m/s: durations are distance / speed
+  v_max: 3.0                   # trajectory limits for the executive (ruckig)
+  a_max: 1.5
+  j_max: 3.0
+  vz_max: 1.5
+cruise_altitude: 4.0            # distinct per UAV: vertical separation in transit
+cost_per_s: 1.0
+home: [-4.0, -5.0, 0.0]
+setpoint_rate_hz: 20
+battery_min_pct: 40
+timeouts:
+  heartbeat_s: 3.0
+  connect_s: 10.0
+  command_s: 1.0
+  command_retries: 3
+  arm_s: 30.0
+gripper:
+  offset: [0.0, 0.0, -0.3]     # gripping point below the vehicle origin
+  confirm: gripper_state       # gripper_state (vehicle reports grasp) or ack

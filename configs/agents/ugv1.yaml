@@ -1,0 +1,25 @@
+# Per-agent config for ugv1, the ground vehicle with an arm.
+id: ugv1
+type: ugv
+mavlink:
+  url: udpout://127.0.0.1:14544
+  system_id: 4
+  component_id: 1
+autopilot: px4
+motion:
+  speed: 0.8                   # planning speed, m/s
+  v_max: 1.2
+  a_max: 0.5
+  j_max: 1.0
+  yaw_rate_max: 0.8            # rad/s
+cost_per_s: 0.5
+home: [-2.0, -2.0, 0.0]
+home_yaw_deg: 0
+setpoint_rate_hz: 20
+battery_min_pct: 30
+gripper:
+  offset: [0.0, 0.0, 0.0]
+  confirm: gripper_state
+arm:
+  reach_height: 0.6            # highest slot top the arm can place a brick at, m
+  offset: [0.0, 1.0]           # where the arm holds a brick: 1 m to the vehicle's left

@@ -1,0 +1,3 @@
+from mortar.cli import main
+
+raise SystemExit(main())
