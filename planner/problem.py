@@ -29,6 +29,8 @@ class Option:
     durations: tuple[float, float, float, float]  # GP, PU, GW, PD; joint: longest per action
     quality: float
     cost: float
+    agent_durations: tuple[tuple[float, float, float, float], ...] = ()  # each carrier's own
+    agent_costs: tuple[float, ...] = ()                                 # each carrier's own
 
     @property
     def duration(self) -> float:
@@ -136,7 +138,7 @@ def _options(structure: Structure, top: str,
             agent, durations, q, c = _walk_alternative(structure, alt)
             for action, m in zip(ACTIONS, task.subtasks):
                 action_of[m] = (brick_id, action)
-            options.append(Option((agent,), durations, q, c))
+            options.append(Option((agent,), durations, q, c, (durations,), (c,)))
             continue
         # complex redundancy: one carrier per end, every combination of distinct agents
         per_end: list[dict[str, tuple]] = []
@@ -153,7 +155,8 @@ def _options(structure: Structure, top: str,
             rows = [per_end[k][agent] for k, agent in enumerate(group)]
             durations = tuple(max(r[0][i] for r in rows) for i in range(len(ACTIONS)))
             options.append(Option(group, durations, sum(r[1] for r in rows),
-                                  sum(r[2] for r in rows)))
+                                  sum(r[2] for r in rows), tuple(r[0] for r in rows),
+                                  tuple(r[2] for r in rows)))
     return options
 
 

@@ -1,0 +1,66 @@
+"""Solver engines over one flat problem, and the one way to run any of them.
+
+Each engine is a module with `solve(problem, options) -> SolveResult`; `plan_mission`
+derives the problem from the mission's TÆMS structure, times the solve and builds the
+plan file every consumer reads.  Engines: gpgp (decentralized agents), exact (CP-SAT),
+auction (iterated auction baseline).
+"""
+
+from __future__ import annotations
+
+import importlib
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+from planner.mission import Mission
+from planner.plan import Plan, Schedule, build_plan
+from planner.problem import Problem, derive_problem
+
+ENGINES = {
+    "gpgp": "planner.gpgp.solver",
+    "exact": "planner.solvers.exact",
+    "auction": "planner.solvers.auction",
+}
+
+
+@dataclass(frozen=True)
+class SolveOptions:
+    variant: str = "mortar"            # "mortar" (our improvements) or "paper" (as published)
+    seed: int = 0
+    time_limit_s: float | None = None  # exact: CP-SAT limit; heuristics: improvement budget
+    params: dict[str, Any] = field(default_factory=dict)  # engine-specific tuning
+    trace: bool = False                # gpgp: keep the message log
+
+
+@dataclass(frozen=True)
+class SolveResult:
+    schedule: Schedule
+    info: dict[str, Any]               # settings and status, written into the plan's solver block
+    trace: list[dict[str, Any]] | None = None
+
+
+class SolverError(Exception):
+    """A solver could not produce a plan (with a reason a person can act on)."""
+
+
+def engine(name: str):
+    if name not in ENGINES:
+        raise SolverError(f"unknown solver '{name}' (expected one of: {', '.join(ENGINES)})")
+    return importlib.import_module(ENGINES[name])
+
+
+def solve(problem: Problem, name: str, options: SolveOptions = SolveOptions()) -> SolveResult:
+    return engine(name).solve(problem, options)
+
+
+def plan_mission(mission: Mission, name: str = "gpgp",
+                 options: SolveOptions = SolveOptions(),
+                 problem: Problem | None = None) -> tuple[Plan, SolveResult]:
+    """Solve a mission with one engine and return the plan (and the raw result)."""
+    problem = problem or derive_problem(mission)
+    started = time.perf_counter()
+    result = solve(problem, name, options)
+    elapsed = time.perf_counter() - started
+    solver = {"name": name, "variant": options.variant, "seed": options.seed, **result.info}
+    return build_plan(mission, problem, result.schedule, solver, elapsed), result
