@@ -33,6 +33,45 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="output file: .taems (classic text) or .yaml")
     p.set_defaults(handler=cmd_taems)
 
+    p = sub.add_parser("plan", help="plan a mission into per-agent schedules (a plan file)",
+                       description="Plan a mission with one solver and write the plan file "
+                                   "(JSON, or YAML by suffix). The plan is checked by the "
+                                   "independent plan checker before it is written.")
+    p.add_argument("mission", nargs="?", metavar="MISSION",
+                   help="mission file (default: the built-in paper_mission1)")
+    p.add_argument("-o", "--output", metavar="PLAN", help="plan file to write (.json or .yaml)")
+    p.add_argument("--solver", default="gpgp", choices=("gpgp", "exact", "auction"))
+    p.add_argument("--variant", default="mortar", choices=("mortar", "paper"),
+                   help="mortar: our improvements (default); paper: as published")
+    p.add_argument("--criteria", metavar="A,B,G", help="alpha,beta,gamma (sum 1)")
+    p.add_argument("--delta", type=float, help="delta in [0.5, 1)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--time-limit", type=float, metavar="S",
+                   help="exact: CP-SAT time limit; heuristics: improvement budget")
+    p.add_argument("--param", action="append", default=[], metavar="KEY=VALUE",
+                   help="solver tuning parameter (repeatable)")
+    p.add_argument("--json", action="store_true", help="print the metrics as JSON on stdout")
+    p.add_argument("--trace", action="store_true", help="print the agents' message log (gpgp)")
+    p.add_argument("--gantt", metavar="FILE", help="write a Gantt chart (.png or .svg)")
+    p.set_defaults(handler=cmd_plan)
+
+    p = sub.add_parser("check", help="check a plan file against its mission",
+                       description="Independently check a plan against the mission's model: "
+                                   "options, durations, order, carry slot, enables, joint "
+                                   "actions, after lists, targets and metrics. Exit 1 listing "
+                                   "each violation.")
+    p.add_argument("mission", metavar="MISSION")
+    p.add_argument("plan", metavar="PLAN")
+    p.set_defaults(handler=cmd_check)
+
+    p = sub.add_parser("gantt", help="draw the Gantt chart of a plan file",
+                       description="Draw a plan as a Gantt chart: one row per agent, GP blue, "
+                                   "PU red, GW yellow, PD green, dashed arrows for the enables "
+                                   "relations that shaped the schedule.")
+    p.add_argument("plan", metavar="PLAN")
+    p.add_argument("-o", "--output", required=True, metavar="FILE", help=".png or .svg")
+    p.set_defaults(handler=cmd_gantt)
+
 
 def default_mission_path(path: str | None) -> Path:
     from mortar.paths import DEFAULT_MISSION
@@ -118,4 +157,105 @@ def cmd_taems(args: argparse.Namespace) -> int:
     write_atomic(out, body)
     print(f"wrote {out} ({len(structure.tasks)} tasks, {len(structure.methods)} methods, "
           f"{len(structure.relations)} relations)", file=sys.stderr)
+    return 0
+
+
+def parse_criteria(text: str | None) -> tuple[float, float, float] | None:
+    if text is None:
+        return None
+    try:
+        values = tuple(float(x) for x in text.split(","))
+    except ValueError:
+        values = ()
+    if len(values) != 3:
+        raise InputError([Problem("--criteria", f"expected three numbers alpha,beta,gamma, "
+                                                f"got '{text}'")])
+    return values  # type: ignore[return-value]
+
+
+def parse_params(items: list[str]) -> dict:
+    import yaml
+
+    out = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            raise InputError([Problem("--param", f"expected KEY=VALUE, got '{item}'")])
+        out[key.strip()] = yaml.safe_load(value)
+    return out
+
+
+def cmd_plan(args: argparse.Namespace) -> int:
+    import json
+
+    from planner.check import check_plan
+    from planner.plan import plan_to_dict, write_plan
+    from planner.solvers import SolveOptions, SolverError, plan_mission
+
+    mission = load_mission(default_mission_path(args.mission))
+    crit = parse_criteria(args.criteria)
+    if crit or args.delta is not None:
+        mission = mission.with_criteria(*(crit or (None, None, None)), args.delta)
+    options = SolveOptions(variant=args.variant, seed=args.seed, time_limit_s=args.time_limit,
+                           params=parse_params(args.param), trace=args.trace)
+    try:
+        plan, result = plan_mission(mission, args.solver, options)
+    except SolverError as exc:
+        print(f"error: {args.solver}: {exc}", file=sys.stderr)
+        return 1
+    if args.trace and result.trace:
+        for msg in result.trace:
+            print(json.dumps(msg, separators=(",", ":")), file=sys.stderr if args.json else sys.stdout)
+    violations = check_plan(mission, plan)
+    if violations:
+        for v in violations:
+            print(f"error: plan check: {v}", file=sys.stderr)
+        print(f"the {args.solver} plan violates the model ({len(violations)} problems); "
+              "nothing written", file=sys.stderr)
+        return 1
+    if args.output:
+        write_plan(plan, args.output)
+    if args.gantt:
+        from planner.gantt import draw_gantt
+        draw_gantt(plan, args.gantt, mission=mission)
+    m = plan.metrics
+    if args.json:
+        print(json.dumps({"solver": plan.solver, **plan_to_dict(plan)["metrics"]}))
+    else:
+        print(f"{mission.name}: {args.solver} ({args.variant}) quality {m.quality:g}/{m.q_max:g}, "
+              f"makespan {m.makespan_s:.1f} s, cost {m.cost:.1f}, F = {m.objective:.4f}, "
+              f"planned in {m.planning_time_s * 1000:.1f} ms"
+              + (f" -> {args.output}" if args.output else ""))
+        status = plan.solver.get("status")
+        if status and not plan.solver.get("proven_optimal", True):
+            print(f"note: {args.solver} stopped at its time limit ({status}); the plan is the best "
+                  "found, not proven optimal", file=sys.stderr)
+    return 0
+
+
+def cmd_check(args: argparse.Namespace) -> int:
+    from planner.check import check_plan
+    from planner.plan import read_plan
+
+    mission = load_mission(args.mission)
+    plan = read_plan(args.plan)
+    violations = check_plan(mission, plan)
+    for v in violations:
+        print(f"violation: {v}")
+    if violations:
+        print(f"{len(violations)} violation{'s' if len(violations) != 1 else ''} in {args.plan}",
+              file=sys.stderr)
+        return 1
+    n = sum(len(a["actions"]) for a in plan.agents.values())
+    print(f"ok: {args.plan} is a valid plan for {mission.name} ({n} actions, "
+          f"F = {plan.metrics.objective:.4f})")
+    return 0
+
+
+def cmd_gantt(args: argparse.Namespace) -> int:
+    from planner.gantt import draw_gantt
+    from planner.plan import read_plan
+
+    draw_gantt(read_plan(args.plan), args.output)
+    print(f"wrote {args.output}", file=sys.stderr)
     return 0
