@@ -13,6 +13,14 @@ from planner.fields import InputError
 COMMAND_MODULES = ("planner.cli", "bench.cli", "sitl_mock.cli", "executive.cli")
 
 
+def _available(module: str) -> bool:
+    """True if `module` (and its package) can be found without importing it."""
+    try:
+        return importlib.util.find_spec(module) is not None
+    except ModuleNotFoundError:
+        return False
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="mortar",
@@ -22,7 +30,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"mortar {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMAND_MODULES:
-        if importlib.util.find_spec(name) is None:
+        if not _available(name):
             continue
         importlib.import_module(name).register(sub)
     return parser
