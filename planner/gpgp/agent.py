@@ -1,0 +1,351 @@
+"""A GPGP planning agent: one per team member, knowing only its subjective view and messages.
+
+Event driven: `start()` says hello, every incoming message is filed by (phase, round)
+and `_advance()` moves on whenever the current phase has heard from every team member.
+
+    discovery    Hello from everyone -> broadcast my task assessments
+    assessment   everyone's assessments -> the shared view (union of assessments);
+                 as referee of joint bricks: carriers by branch and bound
+    complex      every complex decision -> as referee of redundant bricks: the winner
+    simple       every simple decision -> the allocation; mortar: trade, else schedule
+    trade        (mortar) rounds of F-improving proposals; every agent applies the same
+                 accepted ones in the same order, so all stay in agreement; when stuck,
+                 a seeded perturbation of the best allocation (the same on every agent)
+    commit       rounds of local scheduling and commitments (ends of actions others
+                 wait for, ready times of joint bricks) until no commitment changes
+    final        every final schedule received -> done
+
+Decisions are replicated, not imposed: each referee broadcasts its decisions and every
+agent applies all of them; phases that need a common choice (trade acceptance, the
+perturbation) are pure functions of data every agent holds.
+"""
+
+from __future__ import annotations
+
+import random
+from collections import defaultdict
+from typing import Any
+
+from planner.domain import ACTIONS
+from planner.gpgp import market, referee
+from planner.gpgp.messages import (Assessment, Commitment, Commitments, Decisions, Hello,
+                                   Message, Move, Proposal, Ready, ScheduledTask, Schedules,
+                                   TradeProposals)
+from planner.gpgp.params import GpgpParams
+from planner.gpgp.scheduler import LocalSchedule, local_tasks, needed_by_others, schedule
+from planner.gpgp.transport import Transport
+from planner.gpgp.view import AgentView, shared_problem
+from planner.problem import AgentInfo, Problem
+from planner.timing import ACTION_INDEX, Evaluator
+
+
+class ProtocolError(Exception):
+    """The coordination cannot finish (with a reason a person can act on)."""
+
+
+def _key(message: Message) -> tuple:
+    if isinstance(message, Hello):
+        return ("hello",)
+    if isinstance(message, Assessment):
+        return ("assessment",)
+    if isinstance(message, Decisions):
+        return ("decisions", message.stage)
+    if isinstance(message, TradeProposals):
+        return ("trade", message.round)
+    if isinstance(message, Commitments):
+        return ("commit", message.round)
+    if isinstance(message, Schedules):
+        return ("final",)
+    raise ProtocolError(f"unexpected message {type(message).__name__} from {message.sender}")
+
+
+class PlanningAgent:
+    """One team member's planner.  After the run, `final` holds its schedule."""
+
+    def __init__(self, view: AgentView, transport: Transport, params: GpgpParams,
+                 variant: str = "mortar", seed: int = 0):
+        self.view = view
+        self.id = view.agent
+        self.team = tuple(sorted(view.team))
+        self.transport = transport
+        self.params = params
+        self.variant = variant
+        self.seed = seed
+        self.delta = view.criteria.delta if params.delta is None else params.delta
+        self.r2_mode = params.r2_mode or ("endtime" if variant == "paper" else "binary")
+        self.trade = (variant == "mortar") if params.trade is None else bool(params.trade)
+        self.inbox: dict[tuple, dict[str, Message]] = defaultdict(dict)
+        self.phase = "idle"
+        self.stats: dict[str, Any] = {"trade_rounds": 0, "trade_accepted": 0,
+                                      "restarts": 0, "commit_rounds": 0}
+        self.final: tuple[ScheduledTask, ...] | None = None
+        transport.register(self.id, self.handle)
+
+    # ------------------------------------------------------------------ plumbing
+    def start(self) -> None:
+        self.phase = "discovery"
+        self._broadcast(Hello(self.id, self.view.agent_type, self.view.carry_capacity))
+
+    def handle(self, message: Message) -> None:
+        self.inbox[_key(message)][message.sender] = message
+        self._advance()
+
+    def _broadcast(self, message: Message) -> None:
+        self.inbox[_key(message)][self.id] = message
+        self.transport.broadcast(message)
+        self._advance()
+
+    def _heard_all(self, key: tuple) -> bool:
+        return len(self.inbox.get(key, ())) == len(self.team)
+
+    def _take(self, key: tuple) -> list[Message]:
+        """The messages of one barrier, in team order (then forgotten)."""
+        got = self.inbox.pop(key)
+        return [got[a] for a in self.team]
+
+    def waiting_for(self) -> str:
+        """What the agent still waits for (for error messages)."""
+        key = {"discovery": ("hello",), "assessment": ("assessment",),
+               "complex": ("decisions", "complex"), "simple": ("decisions", "simple"),
+               "trade": ("trade", getattr(self, "trade_round", 0)),
+               "commit": ("commit", getattr(self, "commit_round", 0)),
+               "final": ("final",)}.get(self.phase)
+        if key is None:
+            return "nothing"
+        missing = [a for a in self.team if a not in self.inbox.get(key, {})]
+        return f"{'/'.join(map(str, key))} from {', '.join(missing) or 'nobody'}"
+
+    def _advance(self) -> None:
+        progressed = True
+        while progressed:
+            progressed = False
+            if self.phase == "discovery" and self._heard_all(("hello",)):
+                self._on_hellos(self._take(("hello",)))
+                progressed = True
+            elif self.phase == "assessment" and self._heard_all(("assessment",)):
+                self._on_assessments(self._take(("assessment",)))
+                progressed = True
+            elif self.phase == "complex" and self._heard_all(("decisions", "complex")):
+                self._on_complex(self._take(("decisions", "complex")))
+                progressed = True
+            elif self.phase == "simple" and self._heard_all(("decisions", "simple")):
+                self._on_simple(self._take(("decisions", "simple")))
+                progressed = True
+            elif self.phase == "trade" and self._heard_all(("trade", self.trade_round)):
+                self._on_trade(self._take(("trade", self.trade_round)))
+                progressed = True
+            elif self.phase == "commit" and self._heard_all(("commit", self.commit_round)):
+                self._on_commitments(self._take(("commit", self.commit_round)))
+                progressed = True
+            elif self.phase == "final" and self._heard_all(("final",)):
+                self._take(("final",))
+                self.phase = "done"
+
+    # ------------------------------------------------------------------ discovery
+    def _on_hellos(self, hellos: list[Message]) -> None:
+        self.agents = tuple(AgentInfo(h.sender, h.agent_type) for h in hellos)
+        self.capacity = {h.sender: h.carry_capacity for h in hellos}
+        self.phase = "assessment"
+        self._broadcast(Assessment(self.id, self.view.tasks))
+
+    # ------------------------------------------------------------------ assessments
+    def _on_assessments(self, messages: list[Message]) -> None:
+        tasks = [t for m in messages for t in m.tasks]
+        self.shared: Problem = shared_problem(self.view.agent + "-view", self.agents,
+                                              self.capacity, self.view.criteria, tasks)
+        self.index = {b.id: k for k, b in enumerate(self.shared.bricks)}
+        self.ev = Evaluator(self.shared)
+        self.allowed: list[list[int]] = [list(range(len(b.options))) for b in self.shared.bricks]
+        decisions = []
+        joint = [k for k, b in enumerate(self.shared.bricks) if referee.is_joint(b)]
+        preferred = None
+        if joint and self.variant == "mortar" and any(
+                referee.referee(self.shared.bricks[k]) == self.id for k in joint):
+            preferred = self._market_s()
+        for k in joint:
+            b = self.shared.bricks[k]
+            if referee.referee(b) != self.id:
+                continue
+            pref = tuple(b.options[preferred[k]].agents) if preferred else None
+            decision, _ = referee.complex_decision(b, self.view.criteria, self.delta, pref)
+            decisions.append(decision)
+        self.phase = "complex"
+        self._broadcast(Decisions(self.id, "complex", tuple(decisions)))
+
+    def _market_s(self) -> list[int]:
+        return market.auction(self.ev, self.params.tie_weight, self.params.market_improve_passes,
+                              self.allowed)
+
+    def _apply(self, messages: list[Message]) -> None:
+        for m in messages:
+            for d in m.decisions:
+                k = self.index[d.brick]
+                opts = self.shared.bricks[k].options
+                match = [o for o in range(len(opts)) if tuple(opts[o].agents) == tuple(d.agents)]
+                if not match:
+                    raise ProtocolError(f"{m.sender} decided {d.brick} for {'+'.join(d.agents)}, "
+                                        "which is no option of it")
+                self.allowed[k] = match
+
+    # ------------------------------------------------------------------ redundancy
+    def _on_complex(self, messages: list[Message]) -> None:
+        self._apply(messages)
+        decisions = []
+        mine = [k for k, b in enumerate(self.shared.bricks)
+                if len(self.allowed[k]) > 1 and referee.referee(b, self.allowed[k]) == self.id]
+        if mine:
+            if self.r2_mode == "endtime":
+                preferred, finish = market.eft_market(self.ev, self.allowed)
+            else:
+                preferred, finish = self._market_s(), None
+            for k in mine:
+                b = self.shared.bricks[k]
+                decision, _ = referee.simple_decision(
+                    b, self.allowed[k], self.view.criteria, self.delta, self.r2_mode,
+                    preferred[k], finish[k] if finish else None, self.params.r2_threshold)
+                decisions.append(decision)
+        self.phase = "simple"
+        self._broadcast(Decisions(self.id, "simple", tuple(decisions)))
+
+    def _on_simple(self, messages: list[Message]) -> None:
+        self._apply(messages)
+        undecided = [self.shared.bricks[k].id for k, a in enumerate(self.allowed) if len(a) != 1]
+        if undecided:
+            raise ProtocolError(f"no decision arrived for {', '.join(undecided)}")
+        self.choice = [a[0] for a in self.allowed]
+        if self.trade:
+            self._start_trade()
+        else:
+            self._start_commitments()
+
+    # ------------------------------------------------------------------ trade (mortar)
+    def _start_trade(self) -> None:
+        p = self.params
+        self.search = market.Search(self.ev, self.choice, p.tie_weight)
+        self.best_choice = list(self.choice)
+        self.best_key = self.search.current.key
+        self.trade_round = 0
+        self.phase = "trade"
+        self._propose()
+
+    def _lead(self, k: int) -> bool:
+        return self.ev.problem.agents[self.ev.option_agents[k][self.search.choice[k]][0]].id == self.id
+
+    def _propose(self) -> None:
+        p = self.params
+        s = self.search
+        proposals: list[Proposal] = []
+        if self.trade_round == 0 and self.id == self.team[0]:
+            target = self._market_s()
+            changes = {k: o for k, o in enumerate(target) if o != s.choice[k]}
+            if changes:
+                gain = s.try_change(changes).key - s.current.key
+                if gain > p.eps:
+                    proposals.append(self._proposal("market", changes, gain))
+        mine = [k for k in range(s.n) if self._lead(k)]
+        for gain, kind, changes in market.best_moves(s, mine, p.trade_swap_window,
+                                                     p.trade_proposals, p.eps):
+            proposals.append(self._proposal(kind, changes, gain))
+        self._broadcast(TradeProposals(self.id, self.trade_round, tuple(proposals),
+                                       s.evaluations))
+
+    def _proposal(self, kind: str, changes: dict[int, int], gain: float) -> Proposal:
+        bricks = self.shared.bricks
+        moves = tuple(Move(bricks[k].id, tuple(bricks[k].options[o].agents))
+                      for k, o in sorted(changes.items()))
+        return Proposal(kind, moves, gain)
+
+    def _changes(self, proposal: Proposal) -> dict[int, int]:
+        out = {}
+        for mv in proposal.moves:
+            k = self.index[mv.brick]
+            opts = self.shared.bricks[k].options
+            out[k] = next(o for o in range(len(opts)) if tuple(opts[o].agents) == tuple(mv.agents))
+        return out
+
+    def _on_trade(self, messages: list[Message]) -> None:
+        p = self.params
+        s = self.search
+        self.stats["trade_rounds"] += 1
+        ranked = sorted(((pr.gain, m.sender, n, pr) for m in messages
+                         for n, pr in enumerate(m.proposals)),
+                        key=lambda x: (-x[0], x[1], x[2]))
+        accepted = 0
+        for _gain, _sender, _n, pr in ranked:
+            changes = self._changes(pr)
+            if s.try_change(changes).key > s.current.key + p.eps:
+                s.apply(changes)
+                accepted += 1
+        self.stats["trade_accepted"] += accepted
+        if s.current.key > self.best_key + p.eps:
+            self.best_key, self.best_choice = s.current.key, list(s.choice)
+        evaluations = sum(m.evaluations for m in messages)
+        self.trade_round += 1
+        out_of_budget = (self.trade_round >= p.trade_max_rounds
+                         or evaluations >= p.trade_max_evaluations)
+        if accepted and not out_of_budget:
+            self._propose()
+            return
+        if not accepted and self.stats["restarts"] < p.trade_restarts and not out_of_budget:
+            self.stats["restarts"] += 1
+            rng = random.Random(f"{self.seed}:{self.stats['restarts']}")
+            s.load(self.best_choice)
+            s.apply(market.perturb(s, rng, p.trade_perturb_size))
+            self._propose()
+            return
+        self.choice = list(self.best_choice)
+        self._start_commitments()
+
+    # ------------------------------------------------------------------ commitments
+    def _start_commitments(self) -> None:
+        self.tasks = local_tasks(self.shared, self.choice, self.id)
+        self.needed = needed_by_others(self.shared, self.choice, self.id)
+        self.known: dict[tuple[str, int], float] = {}
+        self.partner_ready: dict[str, float] = {}
+        self.sent_ends: dict[tuple[str, int], float] = {}
+        self.sent_ready: dict[str, float] = {}
+        self.commit_round = 0
+        self.phase = "commit"
+        self._commit_round()
+
+    def _limit(self) -> int:
+        p = self.params
+        return len(self.shared.bricks) + 10 if p.max_rounds is None else int(p.max_rounds)
+
+    def _commit_round(self) -> None:
+        self.commit_round += 1
+        if self.commit_round > self._limit():
+            raise ProtocolError(
+                f"the commitment exchange did not converge within {self._limit()} round(s) "
+                f"(max_rounds={self.params.max_rounds}); schedules still violate commitments "
+                "of other agents — raise max_rounds")
+        self.stats["commit_rounds"] = self.commit_round
+        self.local: LocalSchedule = schedule(self.tasks, self.known, self.partner_ready)
+        ends = {k: self.local.end(k) for k in self.needed}
+        ready = dict(self.local.ready)
+        new_ends = tuple(Commitment(b, ACTIONS[a], e) for (b, a), e in ends.items()
+                         if self.sent_ends.get((b, a)) != e)
+        new_ready = tuple(Ready(b, self.id, t) for b, t in ready.items()
+                          if self.sent_ready.get(b) != t)
+        changed = self.commit_round == 1 or bool(new_ends or new_ready)
+        self.sent_ends, self.sent_ready = ends, ready
+        self._broadcast(Commitments(self.id, self.commit_round, changed, new_ends, new_ready))
+
+    def _on_commitments(self, messages: list[Message]) -> None:
+        changed = False
+        for m in messages:
+            changed = changed or m.changed
+            if m.sender == self.id:
+                continue
+            for c in m.ends:
+                key = (c.brick, ACTION_INDEX[c.action])
+                self.known[key] = max(self.known.get(key, 0.0), c.end)
+            for r in m.ready:
+                self.partner_ready[r.brick] = max(self.partner_ready.get(r.brick, 0.0), r.time)
+        if changed:
+            self._commit_round()
+            return
+        self.final = tuple(ScheduledTask(t.brick, t.agents, self.local.starts[t.brick])
+                           for t in self.tasks)
+        self.phase = "final"
+        self._broadcast(Schedules(self.id, "final", self.final))

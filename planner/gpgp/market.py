@@ -1,0 +1,276 @@
+"""Allocation by market and by F-improving moves, on the shared view's timing.
+
+`Search` times an allocation incrementally (a change at brick k re-times bricks k.. only,
+and stops early once the timeline has rejoined the old one).  `eft_market` is the
+paper's S (earliest finish in wall order); `auction` is mortar's objective-aware S (each
+brick to the bid with the best marginal F, then single-brick improvement); `moves` and
+`perturb` feed the trade phase.
+"""
+
+from __future__ import annotations
+
+import random
+from dataclasses import dataclass
+from typing import Iterable, Sequence
+
+from planner.timing import Evaluator
+
+
+@dataclass(frozen=True)
+class Scored:
+    """An allocation's objective F and its search key (F with a tiny tie-breaker)."""
+
+    F: float
+    key: float
+
+
+class Search:
+    """Incremental timing of one current allocation and of changes to it."""
+
+    def __init__(self, evaluator: Evaluator, choice: Sequence[int], tie_weight: float = 0.0):
+        self.ev = evaluator
+        self.n = len(choice)
+        self.tie = tie_weight / (evaluator.n_agents * max(evaluator.problem.d_ref, 1e-9))
+        span = 0
+        for k, per_action in enumerate(evaluator.preds):
+            for lst in per_action:
+                for i, _a, _d in lst:
+                    span = max(span, k - i)
+        self.span = span
+        self.evaluations = 0
+        self.load(choice)
+
+    # ---------------------------------------------------------------- full state
+    def load(self, choice: Sequence[int]) -> None:
+        self.choice = list(choice)
+        ev = self.ev
+        free = [0.0] * ev.n_agents
+        self.free_before: list[tuple[float, ...]] = []
+        self.ends: list[tuple[float, float, float, float]] = []
+        self.max_before: list[float] = []
+        mk = 0.0
+        for k, o in enumerate(self.choice):
+            self.free_before.append(tuple(free))
+            self.max_before.append(mk)
+            e = self._step(k, o, free, self.ends)
+            self.ends.append(e)
+            if e[3] > mk:
+                mk = e[3]
+        self.free_after = tuple(free)
+        self.suffix_max = [0.0] * (self.n + 1)
+        for k in range(self.n - 1, -1, -1):
+            self.suffix_max[k] = max(self.suffix_max[k + 1], self.ends[k][3])
+        self.q = sum(ev.option_quality[k][o] for k, o in enumerate(self.choice))
+        self.c = sum(ev.option_cost[k][o] for k, o in enumerate(self.choice))
+        self.makespan = mk
+        self.current = self._scored(self.q, mk, self.c, sum(free))
+
+    def _scored(self, q: float, mk: float, c: float, free_sum: float) -> Scored:
+        ev = self.ev
+        F = ev.constant + ev.wq * q - ev.wd * mk - ev.wc * c
+        return Scored(F, F - self.tie * free_sum)
+
+    def _step(self, k: int, o: int, free: list[float], ends: list) -> tuple[float, float, float, float]:
+        ev = self.ev
+        agents = ev.option_agents[k][o]
+        d = ev.option_durations[k][o]
+        pk = ev.preds[k]
+        t = max(free[a] for a in agents)
+        out = [0.0, 0.0, 0.0, 0.0]
+        for action in range(4):
+            for i, ai, delay in pk[action]:
+                e = ends[i][ai] + delay
+                if e > t:
+                    t = e
+            t += d[action]
+            out[action] = t
+        for a in agents:
+            free[a] = t
+        return (out[0], out[1], out[2], out[3])
+
+    # ---------------------------------------------------------------- changes
+    def try_change(self, changes: dict[int, int]) -> Scored:
+        """F and key of the current allocation with `changes` (brick index -> option)."""
+        self.evaluations += 1
+        ev = self.ev
+        k0 = min(changes)
+        last = max(changes)
+        free = list(self.free_before[k0])
+        ends = self.ends[:k0]
+        mk = self.max_before[k0]
+        old = self.ends
+        choice = self.choice
+        streak = 0
+        q, c = self.q, self.c
+        for k, o in changes.items():
+            q += ev.option_quality[k][o] - ev.option_quality[k][choice[k]]
+            c += ev.option_cost[k][o] - ev.option_cost[k][choice[k]]
+        span = self.span
+        for k in range(k0, self.n):
+            o = changes.get(k, choice[k])
+            e = self._step(k, o, free, ends)
+            ends.append(e)
+            if e[3] > mk:
+                mk = e[3]
+            if k > last:
+                streak = streak + 1 if e == old[k] else 0
+                if streak > span and k + 1 < self.n and tuple(free) == self.free_before[k + 1]:
+                    mk = max(mk, self.suffix_max[k + 1])
+                    return self._scored(q, mk, c, sum(self.free_after))
+        return self._scored(q, mk, c, sum(free))
+
+    def apply(self, changes: dict[int, int]) -> None:
+        choice = list(self.choice)
+        for k, o in changes.items():
+            choice[k] = o
+        self.load(choice)
+
+
+# -------------------------------------------------------------------- the market S
+Allowed = Sequence[Sequence[int]]
+
+
+def _allowed(ev: Evaluator, allowed: Allowed | None) -> list[list[int]]:
+    if allowed is None:
+        return [list(range(len(opts))) for opts in ev.option_agents]
+    return [list(a) for a in allowed]
+
+
+def eft_market(ev: Evaluator, allowed: Allowed | None = None,
+               ) -> tuple[list[int], list[dict[int, float]]]:
+    """Paper S: in wall order each brick to the option that finishes it first.
+
+    Returns the allocation and, per brick, the finish time each allowed option would
+    have had (given the bricks before it)."""
+    allowed = _allowed(ev, allowed)
+    free = [0.0] * ev.n_agents
+    ends: list = []
+    choice: list[int] = []
+    finish: list[dict[int, float]] = []
+    s = Search.__new__(Search)
+    s.ev = ev
+    for k in range(len(ev.option_agents)):
+        per = {}
+        for o in allowed[k]:
+            f = list(free)
+            per[o] = s._step(k, o, f, ends)[3]
+        best = min(allowed[k], key=lambda o: (per[o], o))
+        choice.append(best)
+        finish.append(per)
+        ends.append(s._step(k, best, free, ends))
+    return choice, finish
+
+
+def auction(ev: Evaluator, tie_weight: float = 0.0, improve_passes: int = 1,
+            allowed: Allowed | None = None) -> list[int]:
+    """Mortar S: sequential auction in wall order, bid = marginal F of the brick given the
+    bricks sold so far (α q/Q_max − β Δmakespan/D_ref − γ c/C_ref), ties to the earlier
+    finish; then `improve_passes` sweeps of single-brick F-improving changes (among the
+    allowed options)."""
+    allowed = _allowed(ev, allowed)
+    free = [0.0] * ev.n_agents
+    ends: list = []
+    choice: list[int] = []
+    mk = 0.0
+    s = Search.__new__(Search)
+    s.ev = ev
+    for k in range(len(ev.option_agents)):
+        best = None
+        for o in allowed[k]:
+            f = list(free)
+            e = s._step(k, o, f, ends)
+            bid = ev.wq * ev.option_quality[k][o] - ev.wc * ev.option_cost[k][o] \
+                - ev.wd * (max(mk, e[3]) - mk)
+            rank = (-bid, e[3], o)
+            if best is None or rank < best[0]:
+                best = (rank, o)
+        o = best[1]
+        choice.append(o)
+        e = s._step(k, o, free, ends)
+        ends.append(e)
+        mk = max(mk, e[3])
+    search = Search(ev, choice, tie_weight)
+    for _ in range(improve_passes):
+        if not sweep(search, allowed=allowed):
+            break
+    return search.choice
+
+
+def sweep(search: Search, eps: float = 1e-9, allowed: Allowed | None = None) -> bool:
+    """One first-improvement pass of single-brick changes; True if anything improved."""
+    improved = False
+    allowed = _allowed(search.ev, allowed)
+    for k in range(search.n):
+        for o in allowed[k]:
+            if o == search.choice[k]:
+                continue
+            if search.try_change({k: o}).key > search.current.key + eps:
+                search.apply({k: o})
+                improved = True
+    return improved
+
+
+# -------------------------------------------------------------------- trade moves
+def moves(search: Search, bricks: Iterable[int], window: int) -> list[tuple[str, dict[int, int]]]:
+    """Candidate changes of the given bricks: another option, or a swap of carriers with a
+    single-carrier brick of another agent at most `window` bricks away in wall order."""
+    ev = search.ev
+    out: list[tuple[str, dict[int, int]]] = []
+    choice = search.choice
+    for k in bricks:
+        cur = choice[k]
+        opts = ev.option_agents[k]
+        for o in range(len(opts)):
+            if o != cur:
+                out.append(("pair" if len(opts[o]) > 1 else "reassign", {k: o}))
+        if len(opts[cur]) != 1:
+            continue
+        mine = opts[cur]
+        for k2 in range(max(0, k - window), min(search.n, k + window + 1)):
+            if k2 == k:
+                continue
+            theirs = ev.option_agents[k2][choice[k2]]
+            if len(theirs) != 1 or theirs == mine:
+                continue
+            o1 = _option_of(ev, k, theirs)
+            o2 = _option_of(ev, k2, mine)
+            if o1 is not None and o2 is not None:
+                out.append(("swap", {k: o1, k2: o2}))
+    return out
+
+
+def _option_of(ev: Evaluator, k: int, agents: tuple[int, ...]) -> int | None:
+    for o, a in enumerate(ev.option_agents[k]):
+        if a == agents:
+            return o
+    return None
+
+
+def best_moves(search: Search, bricks: Iterable[int], window: int, count: int,
+               eps: float = 1e-9) -> list[tuple[float, str, dict[int, int]]]:
+    """The `count` best improving changes (gain in search key), best first, one per brick."""
+    base = search.current.key
+    found = []
+    for kind, changes in moves(search, bricks, window):
+        gain = search.try_change(changes).key - base
+        if gain > eps:
+            found.append((gain, kind, changes))
+    found.sort(key=lambda g: (-g[0], sorted(g[2].items())))
+    out, used = [], set()
+    for g in found:
+        if used.isdisjoint(g[2]):
+            out.append(g)
+            used.update(g[2])
+        if len(out) >= count:
+            break
+    return out
+
+
+def perturb(search: Search, rng: random.Random, size: int) -> dict[int, int]:
+    """A seeded random change of `size` bricks to another of their options."""
+    changes: dict[int, int] = {}
+    movable = [k for k in range(search.n) if len(search.ev.option_agents[k]) > 1]
+    for k in rng.sample(movable, min(size, len(movable))):
+        others = [o for o in range(len(search.ev.option_agents[k])) if o != search.choice[k]]
+        changes[k] = rng.choice(others)
+    return changes

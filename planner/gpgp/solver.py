@@ -1,0 +1,107 @@
+"""The gpgp engine: one planning agent per team member, run over a transport to a plan.
+
+`solve(problem, options)` cuts each agent's subjective view out of the flat problem,
+starts the agents on the in-process transport, delivers messages until the team falls
+silent, and assembles the agents' final schedules.  It then re-times the allocation with
+the shared Evaluator and insists that the agents' schedules are exactly that earliest-
+start schedule (a protocol bug would surface here, not in a plan).
+"""
+
+from __future__ import annotations
+
+from planner.gpgp.agent import PlanningAgent, ProtocolError
+from planner.gpgp.params import GpgpParams
+from planner.gpgp.transport import InProcessTransport, TransportError
+from planner.gpgp.view import subjective_view
+from planner.plan import BrickSchedule
+from planner.problem import ModelError, Problem
+from planner.solvers import SolveOptions, SolveResult, SolverError
+from planner.timing import Evaluator
+
+VARIANTS = ("mortar", "paper")
+TIME_TOL = 1e-6
+
+
+def solve(problem: Problem, options: SolveOptions) -> SolveResult:
+    if options.variant not in VARIANTS:
+        raise SolverError(f"gpgp: unknown variant '{options.variant}' "
+                          f"(expected {' or '.join(VARIANTS)})")
+    try:
+        params = GpgpParams.from_options(options.params)
+    except (TypeError, ValueError) as exc:
+        raise SolverError(f"gpgp: {exc}") from None
+    try:
+        evaluator = Evaluator(problem)
+    except ModelError as exc:
+        raise SolverError(f"gpgp: {exc}") from None
+    transport = InProcessTransport(wire=params.wire, keep_log=options.trace,
+                                   max_steps=params.max_steps)
+    agents = [PlanningAgent(subjective_view(problem, a.id), transport, params,
+                            options.variant, options.seed) for a in problem.agents]
+    try:
+        for agent in agents:
+            agent.start()
+        transport.run()
+    except (ProtocolError, TransportError) as exc:
+        raise SolverError(f"gpgp: {exc}") from None
+    stuck = [a for a in agents if a.phase != "done"]
+    if stuck:
+        raise SolverError("gpgp: the agents fell silent before finishing: " + "; ".join(
+            f"{a.id} in phase {a.phase} waits for {a.waiting_for()}" for a in stuck))
+    schedule, choice = _assemble(problem, agents)
+    _verify(problem, evaluator, schedule, choice)
+    lead = agents[0]
+    info = {
+        "protocol": "discovery, assessments, complex and simple redundancy"
+                    + (", trade" if lead.trade else "") + ", commitments",
+        "r2": lead.r2_mode,
+        "delta": lead.delta,
+        "messages": transport.sent,
+        "deliveries": transport.deliveries,
+        "messages_by_phase": dict(transport.by_phase),
+        "commit_rounds": lead.stats["commit_rounds"],
+        "trade_rounds": lead.stats["trade_rounds"],
+        "trade_accepted": lead.stats["trade_accepted"],
+        "trade_restarts": lead.stats["restarts"],
+        "objective": round(evaluator.score(choice), 12),
+    }
+    if params.as_dict() != GpgpParams().as_dict():
+        info["params"] = {k: v for k, v in params.as_dict().items()
+                          if v != getattr(GpgpParams(), k)}
+    return SolveResult(schedule, info, transport.log if options.trace else None)
+
+
+def _assemble(problem: Problem, agents: list[PlanningAgent]):
+    per_brick: dict[str, dict[str, tuple]] = {}
+    for agent in agents:
+        for task in agent.final or ():
+            per_brick.setdefault(task.brick, {})[agent.id] = (tuple(task.agents),
+                                                              tuple(task.starts))
+    schedule = {}
+    choice = []
+    for b in problem.bricks:
+        got = per_brick.get(b.id)
+        if not got:
+            raise SolverError(f"gpgp: no agent scheduled brick {b.id}")
+        values = set(got.values())
+        if len(values) != 1:
+            raise SolverError(f"gpgp: the carriers of {b.id} disagree on its schedule: {got}")
+        carriers, starts = values.pop()
+        if set(got) != set(carriers):
+            raise SolverError(f"gpgp: {b.id} is scheduled by {sorted(got)} but allocated to "
+                              f"{'+'.join(carriers)}")
+        option = next((k for k, o in enumerate(b.options) if tuple(o.agents) == carriers), None)
+        if option is None:
+            raise SolverError(f"gpgp: {b.id} allocated to {'+'.join(carriers)}, not an option")
+        choice.append(option)
+        schedule[b.id] = BrickSchedule(option, tuple(round(s, 3) for s in starts))
+    return schedule, choice
+
+
+def _verify(problem: Problem, evaluator: Evaluator, schedule, choice) -> None:
+    timeline = evaluator.timeline(choice)
+    for k, b in enumerate(problem.bricks):
+        for a, (x, y) in enumerate(zip(schedule[b.id].starts, timeline.starts[k])):
+            if abs(x - y) > 1e-3 + TIME_TOL:
+                raise SolverError(f"gpgp: internal error: agents start action {a} of {b.id} at "
+                                  f"{x:.3f} s, the earliest-start schedule says {y:.3f} s")
