@@ -285,6 +285,10 @@ def run_auction(problem: Problem, variant: str = "mortar") -> tuple[Auction, int
     """Allocate every brick; returns the auction state and the number of rounds."""
     if any(c != 1 for c in problem.carry_capacity.values()):
         raise SolverError("auction: only a carry capacity of 1 brick per agent is modelled")
+    empty = [b.id for b in problem.bricks if not b.options]
+    if empty:
+        raise SolverError(f"auction: no agent of the team can place brick(s) {', '.join(empty)}; "
+                          "there is no plan")
     a = Auction(problem, variant)
     allocated: set[int] = set()
     rounds = 0

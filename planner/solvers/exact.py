@@ -209,6 +209,10 @@ def solve(problem: Problem, options: SolveOptions) -> SolveResult:
     limit = DEFAULT_TIME_LIMIT_S if options.time_limit_s is None else float(options.time_limit_s)
     params = options.params
     workers = int(params.get("num_workers", 2))
+    empty = [b.id for b in problem.bricks if not b.options]
+    if empty:
+        raise SolverError(f"exact: no agent of the team can place brick(s) {', '.join(empty)}; "
+                          "there is no plan")
     try:
         evaluator = Evaluator(problem)
     except ModelError as exc:
@@ -235,6 +239,13 @@ def solve(problem: Problem, options: SolveOptions) -> SolveResult:
         source = "cp-sat"
     elif status == cp_model.UNKNOWN and hint is not None:
         choice, source = hint, "heuristic hint (CP-SAT found no solution in time)"
+    elif status == cp_model.INFEASIBLE:
+        raise SolverError("exact: the model has no feasible plan (CP-SAT proved it INFEASIBLE): "
+                          "the enables relations and carry slots cannot all be met")
+    elif status == cp_model.UNKNOWN:
+        raise SolverError(f"exact: no plan found within the time limit of {limit:g} s "
+                          "(CP-SAT status UNKNOWN, no warm-start hint); raise the time limit "
+                          "or enable the hint")
     else:
         raise SolverError(f"exact: CP-SAT returned {name} "
                           f"({solver.solution_info() or 'no solution'})")
