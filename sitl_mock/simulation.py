@@ -1,0 +1,203 @@
+"""The Simulation: every vehicle of a mission's team on its UDP port, the brick world, and one
+shared simulated clock, run by one background thread."""
+
+from __future__ import annotations
+
+import math
+import select
+import threading
+import time
+from dataclasses import dataclass
+
+from planner.mission import Mission
+from sitl_mock.clock import SimClock
+from sitl_mock.faults import Faults
+from sitl_mock.frames import DEFAULT_ORIGIN, Geo
+from sitl_mock.link import Endpoint
+from sitl_mock.vehicle import Vehicle
+from sitl_mock.world import World, WorldReport
+
+
+@dataclass(frozen=True)
+class Connection:
+    """Where a client reaches one simulated vehicle."""
+
+    agent: str
+    system_id: int
+    host: str
+    port: int
+    flavour: str
+    kind: str
+
+    @property
+    def url(self) -> str:
+        """The client's URL (it sends to the vehicle's port)."""
+        return f"udpout://{self.host}:{self.port}"
+
+
+class Simulation:
+    """Vehicles + world + clock.  Thread-safe accessors; use as a context manager."""
+
+    def __init__(self, mission: Mission, speedup: float = 10.0, flavour: str | None = None,
+                 faults: Faults | None = None, host: str = "127.0.0.1",
+                 ports: dict[str, int] | None = None):
+        self.mission = mission
+        self.faults = faults or Faults()
+        self.clock = SimClock(speedup)
+        self.host = host
+        self.dt = min(0.05, max(0.02, speedup * 0.002))
+        self.world = World(mission, self.faults.gripper_failure_p, self.faults.seed)
+        o = mission.origin
+        self.geo = Geo(o.lat, o.lon, o.alt) if o else Geo(*DEFAULT_ORIGIN)
+        self.lock = threading.RLock()
+        self.endpoints: dict[int, Endpoint] = {}
+        self._by_endpoint: dict[int, list[Vehicle]] = {}
+        self.vehicles: dict[str, Vehicle] = {}
+        self._thread: threading.Thread | None = None
+        self._stop = threading.Event()
+        self._t = 0.0
+        self.error: BaseException | None = None
+        ports = ports or {}
+        try:
+            for cfg in mission.agents:
+                port = ports.get(cfg.id, cfg.port if cfg.port is not None else 0)
+                ep = self.endpoints.get(port) if port else None
+                if ep is None:
+                    ep = Endpoint(host, port, loss=self.faults.packet_loss,
+                                  latency_s=self.faults.latency_s,
+                                  outage=lambda: self.faults.in_outage(self.clock.now()),
+                                  seed=self.faults.seed)
+                    self.endpoints[ep.port] = ep
+                    self._by_endpoint[ep.port] = []
+                v = Vehicle(cfg, flavour or cfg.autopilot, self.clock, self.world, self.faults,
+                            ep, self.geo)
+                v.world_changed = self._gripper_changed
+                self.vehicles[cfg.id] = v
+                self._by_endpoint[ep.port].append(v)
+        except Exception:
+            self._close()
+            raise
+
+    @classmethod
+    def from_mission(cls, mission: Mission, speedup: float = 10.0, flavour: str | None = None,
+                     faults: Faults | None = None, host: str = "127.0.0.1",
+                     ports: dict[str, int] | None = None) -> "Simulation":
+        """All vehicles of the mission's team; flavour None = each agent config's autopilot;
+        ports overrides agent ports (0 = any free port)."""
+        return cls(mission, speedup, flavour, faults, host, ports)
+
+    # --- lifecycle -----------------------------------------------------------------------
+    def start(self) -> "Simulation":
+        if self._thread is None:
+            self.clock.start()
+            self._thread = threading.Thread(target=self._run, name="sitl-mock", daemon=True)
+            self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None and self._thread is not threading.current_thread():
+            self._thread.join(timeout=5.0)
+        self._close()
+
+    def _close(self) -> None:
+        for ep in self.endpoints.values():
+            ep.close()
+
+    def __enter__(self) -> "Simulation":
+        return self.start()
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+    @property
+    def running(self) -> bool:
+        return self._thread is not None and self._thread.is_alive()
+
+    # --- views ---------------------------------------------------------------------------
+    def vehicle(self, agent_id: str) -> Vehicle:
+        return self.vehicles[agent_id]
+
+    def connections(self) -> list[Connection]:
+        return [Connection(v.id, v.system_id, self.host, v.port, v.flavour.name, v.kind)
+                for v in self.vehicles.values()]
+
+    def world_report(self) -> WorldReport:
+        with self.lock:
+            return self.world.report()
+
+    def add_client(self, agent_id: str, host: str, port: int) -> None:
+        """Also send this vehicle's traffic to host:port (for clients that listen, udpin)."""
+        with self.lock:
+            self.vehicles[agent_id].endpoint.add_peer((host, port))
+
+    def sim_time(self) -> float:
+        return self._t
+
+    def wait_until(self, sim_t: float, timeout_wall: float = 60.0) -> bool:
+        """Block until the simulation has stepped past `sim_t` simulated seconds."""
+        end = time.monotonic() + timeout_wall
+        while self._t < sim_t:
+            if time.monotonic() > end or not self.running:
+                return False
+            time.sleep(0.002)
+        return True
+
+    # --- the loop ------------------------------------------------------------------------
+    def _gripper_changed(self, agent: str) -> None:
+        v = self.vehicles.get(agent)
+        if v is not None:
+            v.gripper_changed()
+
+    def _run(self) -> None:
+        try:
+            while not self._stop.is_set():
+                with self.lock:
+                    self._iterate()
+                    wake = min((v.streams.next_due() for v in self.vehicles.values()),
+                               default=math.inf)
+                timeout = max(0.0, min(0.002, wake - time.monotonic()))
+                try:
+                    select.select(list(self.endpoints.values()), [], [], timeout)
+                except (OSError, ValueError):
+                    if self._stop.is_set():
+                        break
+                    raise
+        except BaseException as exc:   # keep the failure for whoever looks
+            self.error = exc
+            raise
+
+    def _iterate(self) -> None:
+        for port, ep in self.endpoints.items():
+            msgs = ep.receive()
+            for m in msgs:
+                for v in self._by_endpoint[port]:
+                    v.handle(m)
+        target = self.clock.now()
+        steps = 0
+        while self._t + self.dt <= target and steps < 50:
+            self._step(self._t + self.dt, self.dt)
+            steps += 1
+        if steps == 50:           # far behind (a stall): do not try to catch up in small steps
+            self._step(target, max(self.dt, target - self._t))
+        now_wall = time.monotonic()
+        for v in self.vehicles.values():
+            if ep_has_peers(v.endpoint):
+                v.send_streams(now_wall)
+            v.mission.poll()
+        for ep in self.endpoints.values():
+            ep.flush()
+
+    def _step(self, t: float, dt: float) -> None:
+        for v in self.vehicles.values():
+            v.step(t, dt)
+        grips = {v.id: (v.grip_point(), v.yaw) for v in self.vehicles.values()}
+        kinds = {v.id: v.kind == "ugv" for v in self.vehicles.values()}
+        for agent in self.world.update(t, grips, kinds):
+            self._gripper_changed(agent)
+        self.world.track_separation({v.id: v.position for v in self.vehicles.values()})
+        self._t = t
+
+
+def ep_has_peers(ep: Endpoint) -> bool:
+    return bool(ep.peers or ep.fixed_peers)

@@ -1,0 +1,341 @@
+"""The brick world: piles stocked with the mission's bricks, gripper contact rules, carried
+bricks, bricks resting on what is below, and the report of the built wall."""
+
+from __future__ import annotations
+
+import math
+import random
+from dataclasses import asdict, dataclass, field
+
+from planner import wall as geometry
+from planner.mission import Mission
+
+GRAB_XY_TOL = 0.25        # m, gripping point to a brick's grip point, horizontally
+GRAB_Z_TOL = 0.30         # m, UAV gripping point to the brick's top surface
+PAIR_WINDOW_S = 5.0       # s (sim): both ends of a 2-carrier brick must be gripped within it
+PAIR_SPAN_TOL = 0.30      # m: a 2-carrier brick drops when the carriers' distance deviates more
+PLACE_TOL = 0.05          # m: a slot is built right when its brick lies this close
+MATCH_RADIUS = 0.5        # m: a resting brick this close to a slot of its colour fills it
+
+OPEN, CLOSED, HOLDING = 0, 1, 2   # gripper states as reported in NAMED_VALUE_INT "gripper"
+
+
+@dataclass
+class WorldBrick:
+    id: str                       # "<colour>#<k>", k = pick order in its pile
+    colour: str
+    length: float
+    width: float
+    height: float
+    carriers: int
+    centre: list[float]
+    yaw: float                    # rad, ENU (CCW from east)
+    state: str = "pile"           # pile | carried | placed | dropped
+    holders: dict[str, float] = field(default_factory=dict)  # agent -> along-brick grip offset
+    rel_yaw: float = 0.0          # brick yaw minus carrier yaw (one carrier)
+    placed_at: float | None = None
+    placed_by: tuple[str, ...] = ()
+
+    def axis(self) -> tuple[float, float]:
+        return (math.cos(self.yaw), math.sin(self.yaw))
+
+    def grip_points(self) -> list[tuple[float, float]]:
+        ux, uy = self.axis()
+        return [(self.centre[0] + o * ux, self.centre[1] + o * uy)
+                for o in geometry.grip_offsets(self.length, self.carriers)]
+
+    @property
+    def top(self) -> float:
+        return self.centre[2] + self.height / 2
+
+    def contains_xy(self, x: float, y: float) -> bool:
+        ux, uy = self.axis()
+        dx, dy = x - self.centre[0], y - self.centre[1]
+        along = dx * ux + dy * uy
+        across = -dx * uy + dy * ux
+        return abs(along) <= self.length / 2 and abs(across) <= self.width / 2
+
+    def footprint_samples(self) -> list[tuple[float, float]]:
+        ux, uy = self.axis()
+        out = []
+        for i in range(7):
+            a = (i / 6 - 0.5) * self.length * 0.96
+            for b in (-0.4, 0.0, 0.4):
+                w = b * self.width
+                out.append((self.centre[0] + a * ux - w * uy, self.centre[1] + a * uy + w * ux))
+        return out
+
+
+@dataclass
+class Gripper:
+    state: int = OPEN
+    brick: str | None = None           # brick held (or one end gripped, waiting for a partner)
+    since: float = 0.0                 # sim time the grip started
+
+
+@dataclass
+class SlotReport:
+    id: str
+    colour: str
+    placed: bool
+    brick: str | None
+    position: tuple[float, float, float] | None
+    target: tuple[float, float, float]
+    error_m: float | None
+    yaw_error_deg: float | None
+    support_order_ok: bool
+    placed_at: float | None
+    placed_by: tuple[str, ...]
+
+
+@dataclass
+class WorldReport:
+    slots: list[SlotReport]
+    missing: list[str]
+    extra: list[str]
+    dropped: list[str]
+    min_separation_m: float | None
+    pair_min_separation: dict[str, float]
+    tolerance_m: float
+    ok: bool
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+class World:
+    """Bricks and grippers; called from the simulation thread only (holds no lock itself)."""
+
+    def __init__(self, mission: Mission, gripper_failure_p: float = 0.0, seed: int = 0):
+        self.mission = mission
+        self.slots = geometry.wall_bricks(mission)
+        self.bricks: dict[str, WorldBrick] = {}
+        self.grippers: dict[str, Gripper] = {}
+        self.gripper_failure_p = gripper_failure_p
+        self.rng = random.Random(seed)
+        self.min_separation: float | None = None
+        self.pair_min: dict[str, float] = {}
+        self.events: list[tuple[float, str, str]] = []   # (t, kind, text)
+        for colour, count in sorted(geometry.brick_counts(mission).items()):
+            bt = mission.bricks[colour]
+            yaw = math.radians(mission.piles[colour].heading_deg)
+            for k, c in enumerate(geometry.pile_positions(mission, colour, count)):
+                bid = f"{colour}#{k}"
+                self.bricks[bid] = WorldBrick(bid, colour, bt.length, bt.width, bt.height,
+                                              bt.carriers, list(c), yaw)
+
+    # --- grippers -------------------------------------------------------------------
+    def gripper(self, agent: str) -> Gripper:
+        return self.grippers.setdefault(agent, Gripper())
+
+    def gripper_state(self, agent: str) -> int:
+        return self.gripper(agent).state
+
+    def grab(self, agent: str, point: tuple[float, float, float], yaw: float, t: float,
+             reach_height: float | None = None) -> int:
+        """Close `agent`'s gripper at `point`; returns the new gripper state.
+
+        reach_height None: a UAV gripper (needs the brick's top within GRAB_Z_TOL);
+        otherwise a UGV arm that reaches any brick whose top is at most reach_height."""
+        g = self.gripper(agent)
+        if g.state == HOLDING:
+            return g.state
+        g.state, g.brick, g.since = CLOSED, None, t
+        if self.gripper_failure_p and self.rng.random() < self.gripper_failure_p:
+            self.events.append((t, "grab_failed", f"{agent}: gripper failure (injected)"))
+            return g.state
+        best = None
+        for b in self.bricks.values():
+            if b.state != "pile":
+                continue
+            if reach_height is None:
+                if abs(point[2] - b.top) > GRAB_Z_TOL:
+                    continue
+            elif b.top > reach_height + 1e-9:
+                continue
+            taken = set(b.holders.values())
+            for off, gp in zip(geometry.grip_offsets(b.length, b.carriers), b.grip_points()):
+                if off in taken:
+                    continue
+                d = math.hypot(point[0] - gp[0], point[1] - gp[1])
+                if d <= GRAB_XY_TOL and (best is None or d < best[0]):
+                    best = (d, b, off)
+        if best is None:
+            return g.state
+        _, b, off = best
+        b.holders[agent] = off
+        g.state, g.brick = HOLDING, b.id
+        if b.carriers == 1:
+            b.state = "carried"
+            b.rel_yaw = b.yaw - yaw
+        elif len(b.holders) >= b.carriers:
+            b.state = "carried"
+        self.events.append((t, "grab", f"{agent} grips {b.id}"))
+        return g.state
+
+    def release(self, agent: str, t: float) -> set[str]:
+        """Open `agent`'s gripper; returns the agents whose gripper state changed."""
+        g = self.gripper(agent)
+        changed = {agent} if g.state != OPEN else set()
+        brick = self.bricks.get(g.brick) if g.brick else None
+        g.state, g.brick = OPEN, None
+        if brick is None:
+            return changed
+        holders = list(brick.holders)
+        brick.holders.pop(agent, None)
+        if brick.state == "pile":       # one end of a 2-carrier brick, never lifted
+            return changed
+        for other in holders:
+            if other != agent:
+                og = self.gripper(other)
+                og.state, og.brick = CLOSED, None
+                changed.add(other)
+        brick.holders.clear()
+        self._rest(brick)
+        brick.state, brick.placed_at, brick.placed_by = "placed", t, tuple(holders)
+        self.events.append((t, "release", f"{'+'.join(holders)} place {brick.id} at "
+                            f"({brick.centre[0]:.2f}, {brick.centre[1]:.2f}, {brick.centre[2]:.2f})"))
+        return changed
+
+    def kill(self, agent: str, t: float) -> None:
+        """A carrier died: whatever it held falls."""
+        g = self.gripper(agent)
+        brick = self.bricks.get(g.brick) if g.brick else None
+        g.state, g.brick = OPEN, None
+        if brick is not None:
+            self._drop(brick, t, f"carrier {agent} died")
+
+    def _drop(self, brick: WorldBrick, t: float, why: str) -> None:
+        for other in list(brick.holders):
+            og = self.gripper(other)
+            og.state, og.brick = CLOSED, None
+        brick.holders.clear()
+        if brick.state == "pile":
+            return
+        self._rest(brick)
+        brick.state = "dropped"
+        brick.placed_at = t
+        self.events.append((t, "drop", f"{brick.id} dropped: {why}"))
+
+    def _rest(self, brick: WorldBrick) -> None:
+        """Let `brick` fall onto the highest brick top under its footprint (or the ground)."""
+        floor = 0.0
+        samples = brick.footprint_samples()
+        for other in self.bricks.values():
+            if other is brick or other.state == "carried":
+                continue
+            if any(other.contains_xy(x, y) for x, y in samples):
+                floor = max(floor, other.top)
+        brick.centre[2] = floor + brick.height / 2
+
+    # --- stepping -------------------------------------------------------------------
+    def update(self, t: float, grips: dict[str, tuple[tuple[float, float, float], float]],
+               kinds: dict[str, bool]) -> set[str]:
+        """Move carried bricks with their carriers; enforce the pair window and span.
+
+        grips: agent -> (gripping point, carrier yaw); kinds: agent -> True for a UGV arm.
+        Returns the agents whose gripper state changed."""
+        changed: set[str] = set()
+        for b in self.bricks.values():
+            if not b.holders:
+                continue
+            if b.state == "pile":
+                for agent, off in list(b.holders.items()):
+                    g = self.gripper(agent)
+                    gp = self._grip_point_of(b, off)
+                    p = grips.get(agent, (None, 0.0))[0]
+                    slipped = p is None or math.hypot(p[0] - gp[0], p[1] - gp[1]) > PAIR_SPAN_TOL \
+                        or (not kinds.get(agent) and abs(p[2] - b.top) > PAIR_SPAN_TOL)
+                    if t - g.since > PAIR_WINDOW_S or slipped:
+                        b.holders.pop(agent)
+                        g.state, g.brick = CLOSED, None
+                        changed.add(agent)
+                        self.events.append((t, "slip", f"{agent} lost its end of {b.id}"))
+                continue
+            if b.state != "carried":
+                continue
+            if b.carriers == 1:
+                agent = next(iter(b.holders))
+                if agent not in grips:
+                    continue
+                p, yaw = grips[agent]
+                b.yaw = yaw + b.rel_yaw
+                b.centre[0], b.centre[1] = p[0], p[1]
+                if not kinds.get(agent):
+                    b.centre[2] = p[2] - b.height / 2
+                continue
+            pts = sorted(((off, grips[a][0]) for a, off in b.holders.items() if a in grips))
+            if len(pts) < 2:
+                continue
+            (o1, p1), (o2, p2) = pts[0], pts[-1]
+            span = o2 - o1
+            dist = math.dist(p1, p2)
+            mx, my = (p1[0] + p2[0]) / 2, (p1[1] + p2[1]) / 2
+            if abs(dist - span) > PAIR_SPAN_TOL:
+                holders = list(b.holders)
+                self._drop(b, t, f"carriers {'/'.join(holders)} {dist:.2f} m apart, "
+                                 f"grip span {span:.2f} m")
+                changed.update(holders)
+                continue
+            b.yaw = math.atan2(p2[1] - p1[1], p2[0] - p1[0])
+            off_mid = (o1 + o2) / 2
+            ux, uy = b.axis()
+            b.centre[0], b.centre[1] = mx - off_mid * ux, my - off_mid * uy
+            b.centre[2] = (p1[2] + p2[2]) / 2 - b.height / 2
+        return changed
+
+    def _grip_point_of(self, b: WorldBrick, off: float) -> tuple[float, float]:
+        ux, uy = b.axis()
+        return (b.centre[0] + off * ux, b.centre[1] + off * uy)
+
+    def track_separation(self, positions: dict[str, tuple[float, float, float]]) -> None:
+        ids = sorted(positions)
+        for i, a in enumerate(ids):
+            for b in ids[i + 1:]:
+                d = math.dist(positions[a], positions[b])
+                key = f"{a}-{b}"
+                if key not in self.pair_min or d < self.pair_min[key]:
+                    self.pair_min[key] = d
+                if self.min_separation is None or d < self.min_separation:
+                    self.min_separation = d
+
+    # --- report ---------------------------------------------------------------------
+    def report(self) -> WorldReport:
+        resting = [b for b in self.bricks.values() if b.state == "placed"]
+        used: dict[str, WorldBrick] = {}
+        taken: set[str] = set()
+        for s in self.slots:
+            best = None
+            for b in resting:
+                if b.colour != s.colour or b.id in taken:
+                    continue
+                d = math.dist(b.centre, s.centre)
+                if d <= MATCH_RADIUS and (best is None or d < best[0]):
+                    best = (d, b)
+            if best:
+                used[s.id] = best[1]
+                taken.add(best[1].id)
+        slots = []
+        for s in self.slots:
+            b = used.get(s.id)
+            order_ok = b is not None and all(
+                sup in used and used[sup].placed_at is not None and b.placed_at is not None
+                and used[sup].placed_at < b.placed_at for sup in s.supports)
+            if b is None:
+                slots.append(SlotReport(s.id, s.colour, False, None, None, tuple(s.centre), None,
+                                        None, False, None, ()))
+                continue
+            yaw_err = abs(math.degrees(math.remainder(b.yaw - math.radians(s.yaw_deg), math.pi)))
+            slots.append(SlotReport(s.id, s.colour, True, b.id, tuple(round(v, 4) for v in b.centre),
+                                    tuple(s.centre), round(math.dist(b.centre, s.centre), 4),
+                                    round(yaw_err, 2), order_ok, b.placed_at, b.placed_by))
+        missing = [s.id for s in slots if not s.placed]
+        extra = sorted(b.id for b in resting if b.id not in taken)
+        dropped = sorted(b.id for b in self.bricks.values() if b.state == "dropped")
+        ok = (not missing and not extra and not dropped
+              and all(s.error_m is not None and s.error_m <= PLACE_TOL and s.support_order_ok
+                      for s in slots))
+        return WorldReport(slots, missing, extra, dropped,
+                           None if self.min_separation is None else round(self.min_separation, 3),
+                           {k: round(v, 3) for k, v in sorted(self.pair_min.items())},
+                           PLACE_TOL, ok)
