@@ -15,6 +15,7 @@ GRAB_Z_TOL = 0.30         # m, UAV gripping point to the brick's top surface
 PAIR_WINDOW_S = 5.0       # s (sim): both ends of a 2-carrier brick must be gripped within it
 PAIR_SPAN_TOL = 0.30      # m: a 2-carrier brick drops when the carriers' distance deviates more
 PLACE_TOL = 0.05          # m: a slot is built right when its brick lies this close
+YAW_TOL_DEG = 10.0        # deg: a slot is built right when its brick lies this well aligned
 MATCH_RADIUS = 0.5        # m: a resting brick this close to a slot of its colour fills it
 
 OPEN, CLOSED, HOLDING = 0, 1, 2   # gripper states as reported in NAMED_VALUE_INT "gripper"
@@ -334,7 +335,7 @@ class World:
         dropped = sorted(b.id for b in self.bricks.values() if b.state == "dropped")
         ok = (not missing and not extra and not dropped
               and all(s.error_m is not None and s.error_m <= PLACE_TOL and s.support_order_ok
-                      for s in slots))
+                      and s.yaw_error_deg <= YAW_TOL_DEG for s in slots))
         return WorldReport(slots, missing, extra, dropped,
                            None if self.min_separation is None else round(self.min_separation, 3),
                            {k: round(v, 3) for k, v in sorted(self.pair_min.items())},
