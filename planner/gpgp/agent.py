@@ -79,6 +79,8 @@ class PlanningAgent:
         self.stats: dict[str, Any] = {"trade_rounds": 0, "trade_accepted": 0,
                                       "restarts": 0, "commit_rounds": 0}
         self.final: tuple[ScheduledTask, ...] | None = None
+        self._s_cache: dict[tuple, list[int]] = {}
+        self.market_s: list[int] | None = None     # S after complex redundancy (mortar)
         transport.register(self.id, self.handle)
 
     # ------------------------------------------------------------------ plumbing
@@ -161,7 +163,7 @@ class PlanningAgent:
         preferred = None
         if joint and self.variant == "mortar" and any(
                 referee.referee(self.shared.bricks[k]) == self.id for k in joint):
-            preferred = self._market_s()
+            preferred = self._market_s(self.params.market_complex_passes)
         for k in joint:
             b = self.shared.bricks[k]
             if referee.referee(b) != self.id:
@@ -172,9 +174,14 @@ class PlanningAgent:
         self.phase = "complex"
         self._broadcast(Decisions(self.id, "complex", tuple(decisions)))
 
-    def _market_s(self) -> list[int]:
-        return market.auction(self.ev, self.params.tie_weight, self.params.market_improve_passes,
-                              self.allowed)
+    def _market_s(self, passes: int | None = None) -> list[int]:
+        """Mortar's allocation S over the options still allowed (computed once per stage)."""
+        passes = self.params.market_improve_passes if passes is None else passes
+        key = (passes, tuple(map(tuple, self.allowed)))
+        if key not in self._s_cache:
+            self._s_cache[key] = market.auction(self.ev, self.params.tie_weight, passes,
+                                                self.allowed)
+        return self._s_cache[key]
 
     def _apply(self, messages: list[Message]) -> None:
         for m in messages:
@@ -204,6 +211,8 @@ class PlanningAgent:
                     b, self.allowed[k], self.view.criteria, self.delta, self.r2_mode,
                     preferred[k], finish[k] if finish else None, self.params.r2_threshold)
                 decisions.append(decision)
+        if self.trade and self.id == self.team[0]:
+            self.market_s = self._market_s()        # proposed in the first trade round
         self.phase = "simple"
         self._broadcast(Decisions(self.id, "simple", tuple(decisions)))
 
@@ -235,8 +244,8 @@ class PlanningAgent:
         p = self.params
         s = self.search
         proposals: list[Proposal] = []
-        if self.trade_round == 0 and self.id == self.team[0]:
-            target = self._market_s()
+        if self.trade_round == 0 and self.id == self.team[0] and self.market_s:
+            target = self.market_s
             changes = {k: o for k, o in enumerate(target) if o != s.choice[k]}
             if changes:
                 gain = s.try_change(changes).key - s.current.key
@@ -247,7 +256,7 @@ class PlanningAgent:
                                                      p.trade_proposals, p.eps):
             proposals.append(self._proposal(kind, changes, gain))
         self._broadcast(TradeProposals(self.id, self.trade_round, tuple(proposals),
-                                       s.evaluations))
+                                       s.steps))
 
     def _proposal(self, kind: str, changes: dict[int, int], gain: float) -> Proposal:
         bricks = self.shared.bricks
@@ -279,10 +288,11 @@ class PlanningAgent:
         self.stats["trade_accepted"] += accepted
         if s.current.key > self.best_key + p.eps:
             self.best_key, self.best_choice = s.current.key, list(s.choice)
-        evaluations = sum(m.evaluations for m in messages)
+        work = sum(m.work for m in messages)
+        self.stats["trade_work"] = work
         self.trade_round += 1
         out_of_budget = (self.trade_round >= p.trade_max_rounds
-                         or evaluations >= p.trade_max_evaluations)
+                         or work >= p.trade_max_work)
         if accepted and not out_of_budget:
             self._propose()
             return

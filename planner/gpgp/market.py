@@ -38,6 +38,7 @@ class Search:
                     span = max(span, k - i)
         self.span = span
         self.evaluations = 0
+        self.steps = 0              # brick timings done by try_change (the work measure)
         self.load(choice)
 
     # ---------------------------------------------------------------- full state
@@ -115,8 +116,10 @@ class Search:
             if k > last:
                 streak = streak + 1 if e == old[k] else 0
                 if streak > span and k + 1 < self.n and tuple(free) == self.free_before[k + 1]:
+                    self.steps += k + 1 - k0
                     mk = max(mk, self.suffix_max[k + 1])
                     return self._scored(q, mk, c, sum(self.free_after))
+        self.steps += self.n - k0
         return self._scored(q, mk, c, sum(free))
 
     def apply(self, changes: dict[int, int]) -> None:

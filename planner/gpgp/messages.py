@@ -165,7 +165,7 @@ class TradeProposals(Message):
     phase: ClassVar[str] = "trade"
     round: int = 0
     proposals: tuple[Proposal, ...] = ()
-    evaluations: int = 0                        # the sender's allocation timings so far
+    work: int = 0                               # brick timings the sender spent so far
 
 
 MESSAGE_TYPES: dict[str, type] = {t.__name__: t for t in

@@ -17,7 +17,8 @@ class GpgpParams:
     r2_mode: str = ""                   # "binary" (paper text) / "endtime" (authors' code); "" = by variant
     r2_threshold: float = 0.05          # endtime r2: gains under this share of maxEnd count 0
     # market S (mortar)
-    market_improve_passes: int = 2      # single-brick improvement passes after the auction
+    market_improve_passes: int = 1      # single-brick improvement passes after the auction
+    market_complex_passes: int = 0      # the same for the S that guides complex redundancy
     # trade phase (mortar)
     trade: bool | None = None           # None: on for mortar, off for paper
     trade_max_rounds: int = 400         # rounds of proposals (bounded)
@@ -25,7 +26,7 @@ class GpgpParams:
     trade_swap_window: int = 4          # swap partners within this distance in wall order
     trade_restarts: int = 6             # seeded perturbations when stuck
     trade_perturb_size: int = 3         # bricks changed by one perturbation
-    trade_max_evaluations: int = 200_000  # allocation timings in the trade phase (all agents)
+    trade_max_work: int = 1_000_000     # brick timings in the trade phase, all agents together
     tie_weight: float = 1e-6            # secondary score: mean agent finish, breaks F plateaus
     eps: float = 1e-9                   # a gain smaller than this is no gain
 
