@@ -40,7 +40,7 @@ def default_params(flavour: str, vehicle_type: str, system_id: int) -> list[Para
     if flavour == "px4":
         items = [("MAV_SYS_ID", system_id, i), ("MAV_TYPE", 2 if vehicle_type == "uav" else 10, i),
                  ("SYS_AUTOSTART", 4001 if vehicle_type == "uav" else 50000, i),
-                 ("COM_OF_LOSS_T", 0.5, f), ("COM_OBL_RC_ACT", 5, i), ("COM_DISARM_LAND", 2.0, f),
+                 ("COM_OF_LOSS_T", 1.0, f), ("COM_OBL_RC_ACT", 5, i), ("COM_DISARM_LAND", 2.0, f), ("COM_DISARM_PRFLT", 10.0, f),
                  ("COM_RCL_EXCEPT", 4, i), ("NAV_RCL_ACT", 0, i), ("NAV_DLL_ACT", 0, i),
                  ("MIS_TAKEOFF_ALT", 2.5, f), ("MPC_XY_VEL_MAX", 12.0, f),
                  ("MPC_Z_VEL_MAX_UP", 3.0, f), ("MPC_LAND_SPEED", 0.7, f),

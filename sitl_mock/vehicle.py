@@ -4,6 +4,7 @@ gripper, and its telemetry streams.  Driven by the Simulation thread only."""
 
 from __future__ import annotations
 
+import logging
 import math
 import time
 
@@ -20,13 +21,14 @@ from sitl_mock.params import ParamStore, default_params
 from sitl_mock.rover import Rover
 from sitl_mock.streams import StreamTable
 
+log = logging.getLogger(__name__)
+
 # MAV_RESULT
 ACCEPTED, TEMP_REJECTED, DENIED, UNSUPPORTED, FAILED = 0, 1, 2, 3, 4
 # MAV_LANDED_STATE
 ON_GROUND, IN_AIR, TAKEOFF, LANDING = 1, 2, 3, 4
 FORCE_MAGIC = 21196
-OFFBOARD_STREAM_S = 1.0       # PX4: setpoints must have streamed this long before OFFBOARD
-ARDU_GUIDED_TIMEOUT_S = 3.0   # ArduPilot: velocity targets expire after this
+ARDU_GUIDED_TIMEOUT_S = 3.0   # ArduPilot: velocity targets expire after this (wall s)
 LAND_SPEED = 0.7
 AIRBORNE_Z = 0.3              # above ground: counts as having taken off
 
@@ -79,7 +81,8 @@ class Vehicle:
         self.hold_point = self.home
         self.hold_yaw = yaw0
         self.setpoint: Target | None = None
-        self.setpoint_t: float | None = None
+        self.setpoint_t: float | None = None      # sim time of the last setpoint
+        self.setpoint_wall: float | None = None   # wall time of the last setpoint
         self.setpoint_vel_only = False
         self.stream_start: float | None = None
         self.takeoff_goal: tuple[float, float, float] | None = None
@@ -91,6 +94,7 @@ class Vehicle:
         self.mission_ack_drops = 0
         self.died_at: float | None = None
         self.last_t = 0.0
+        self.errors = 0
 
     # --- state views ---------------------------------------------------------------------
     @property
@@ -204,6 +208,14 @@ class Vehicle:
         return ts in (0, self.system_id) and tc in (0, self.component_id)
 
     def handle(self, m) -> None:
+        """Process one incoming message; a message the mock cannot digest is logged, not fatal."""
+        try:
+            self._handle(m)
+        except Exception:   # noqa: BLE001 - a bad datagram must not stop the vehicle
+            self.errors += 1
+            log.exception("%s: cannot handle %s", self.id, m)
+
+    def _handle(self, m) -> None:
         if not self.alive or m.get_srcSystem() == self.system_id:
             return
         if not self.addressed_to_me(m):
@@ -242,8 +254,8 @@ class Vehicle:
             self._ack(m, result)
 
     def _cmd_arm(self, p, m) -> int:
-        force = int(round(p[1])) == FORCE_MAGIC
-        if p[0] >= 0.5:
+        force = _int(p[1]) == FORCE_MAGIC
+        if _num(p[0]) >= 0.5:
             return self.arm(force)
         return self.disarm(force)
 
@@ -270,6 +282,7 @@ class Vehicle:
         self.hold_point = self.position
         self.hold_yaw = self.yaw
         self.status_text("Armed by external command" if self.flavour.name == "px4" else "Arming motors")
+        self.send_now(0)
         return ACCEPTED
 
     def disarm(self, force: bool = False, reason: str = "Disarmed by external command") -> int:
@@ -281,10 +294,11 @@ class Vehicle:
         self.armed = False
         self.airborne = False
         self.status_text(reason)
+        self.send_now(0)
         return ACCEPTED
 
     def _cmd_set_mode(self, p, m) -> int:
-        mode = self.flavour.decode_set_mode(p[0], p[1], p[2])
+        mode = self.flavour.decode_set_mode(_num(p[0]), _num(p[1]), _num(p[2]))
         if mode is None:
             return DENIED
         return self.request_mode(mode)
@@ -361,11 +375,11 @@ class Vehicle:
         return ACCEPTED
 
     def _cmd_gripper(self, p, m) -> int:
-        instance = int(round(p[0]))
+        instance = _int(p[0])
         if instance not in (0, self.config.gripper.instance):
             self.status_text(f"Gripper {instance}: no such gripper", 4)
             return FAILED
-        self.gripper_action(instance, p[1] >= 0.5)
+        self.gripper_action(instance, _num(p[1]) >= 0.5)
         return ACCEPTED
 
     def gripper_action(self, instance: int, grab: bool) -> None:
@@ -386,13 +400,13 @@ class Vehicle:
         """Hook the simulation replaces to notify another vehicle of a gripper change."""
 
     def _cmd_change_speed(self, p, m) -> int:
-        if p[1] > 0:
+        if _num(p[1]) > 0:
             self.max_speed = p[1]
             self.runner.max_speed = p[1]
         return ACCEPTED
 
     def _cmd_set_current(self, p, m) -> int:
-        return ACCEPTED if self._set_current(int(p[0])) else DENIED
+        return ACCEPTED if self._set_current(_int(p[0])) else DENIED
 
     def _set_current(self, seq: int) -> bool:
         ok = self.runner.set_current(seq)
@@ -403,7 +417,7 @@ class Vehicle:
     def _cmd_mission_start(self, p, m) -> int:
         if len(self.mission.items(0)) <= self.runner.first_seq():
             return DENIED
-        first = int(p[0])
+        first = _int(p[0])
         if self.flavour.name == "ardupilot" and (self.mode.behaviour != "mission" or not self.armed):
             self.status_text("Mission start: arm in AUTO first", 4)
             return FAILED
@@ -423,15 +437,15 @@ class Vehicle:
         return ACCEPTED
 
     def _cmd_message_interval(self, p, m) -> int:
-        return ACCEPTED if self.streams.set_interval(int(p[0]), p[1], time.monotonic()) else DENIED
+        return ACCEPTED if self.streams.set_interval(_int(p[0]), _num(p[1]), time.monotonic()) else DENIED
 
     def _cmd_get_interval(self, p, m) -> int:
-        mid = int(p[0])
+        mid = _int(p[0])
         self.send(self.mav.message_interval_encode(mid, self.streams.interval_us(mid)))
         return ACCEPTED
 
     def _cmd_request_message(self, p, m) -> int:
-        mid = int(p[0])
+        mid = _int(p[0])
         if mid not in telemetry.ENCODERS:
             return DENIED
         self._ack(m, ACCEPTED)
@@ -495,10 +509,12 @@ class Vehicle:
             if self.kind == "uav" and self.dyn.on_ground and not self.airborne \
                     and self.takeoff_goal is None:
                 return       # ArduCopter needs a takeoff first
-        if self.setpoint_t is None or t - self.setpoint_t > self._loss_timeout():
-            self.stream_start = t
+        now = time.monotonic()
+        if self.setpoint_wall is None or now - self.setpoint_wall > self._loss_timeout():
+            self.stream_start = now
         self.setpoint = tgt
         self.setpoint_t = t
+        self.setpoint_wall = now
         self.setpoint_vel_only = tgt.pos is None
 
     def _loss_timeout(self) -> float:
@@ -506,10 +522,13 @@ class Vehicle:
             else ARDU_GUIDED_TIMEOUT_S
 
     def _stream_ok(self) -> bool:
-        t = self.clock.now()
-        return (self.setpoint_t is not None and t - self.setpoint_t <= self._loss_timeout()
-                and self.stream_start is not None
-                and self.setpoint_t - self.stream_start >= OFFBOARD_STREAM_S)
+        """PX4: OFFBOARD needs a live setpoint stream (one within COM_OF_LOSS_T)."""
+        return self.setpoint_wall is not None and \
+            time.monotonic() - self.setpoint_wall <= self._loss_timeout()
+
+    def setpoint_age(self) -> float:
+        """Wall seconds since the last setpoint (the link's clock, see docs/sitl.md)."""
+        return math.inf if self.setpoint_wall is None else time.monotonic() - self.setpoint_wall
 
     # --- params --------------------------------------------------------------------------
     def _param_value(self, k: int, p) -> None:
@@ -568,7 +587,7 @@ class Vehicle:
         if b == "setpoint":
             if self.setpoint is None:
                 return self._hold_target()
-            if t - (self.setpoint_t or 0.0) > self._loss_timeout():
+            if self.setpoint_age() > self._loss_timeout():
                 if self.flavour.name == "px4":
                     self.set_mode(self.flavour.by_name(self.flavour.hold),
                                   "Offboard lost: holding position")
@@ -658,6 +677,16 @@ class Vehicle:
 
     def _climbing(self) -> bool:
         return self.dyn.vz > 0.05 or self.takeoff_goal is not None and self.mode.behaviour == "takeoff"
+
+
+def _num(x: float, default: float = 0.0) -> float:
+    """A command parameter with NaN ("unset") read as `default`."""
+    return default if x is None or math.isnan(x) else float(x)
+
+
+def _int(x: float, default: int = 0) -> int:
+    x = _num(x, default)
+    return int(round(x)) if math.isfinite(x) else default
 
 
 def _send_then_ack(mid: int):
