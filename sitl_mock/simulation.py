@@ -116,7 +116,11 @@ class Simulation:
 
     # --- views ---------------------------------------------------------------------------
     def vehicle(self, agent_id: str) -> Vehicle:
-        return self.vehicles[agent_id]
+        """The simulated vehicle of `agent_id` (position ENU, yaw, armed, mode_name, ...)."""
+        try:
+            return self.vehicles[agent_id]
+        except KeyError:
+            raise KeyError(f"no vehicle {agent_id!r} (team: {', '.join(self.vehicles)})") from None
 
     def connections(self) -> list[Connection]:
         return [Connection(v.id, v.system_id, self.host, v.port, v.flavour.name, v.kind)
