@@ -39,8 +39,8 @@ class Client:
                 continue
             with self._cv:
                 self.messages.append(m)
-                if len(self.messages) > 20000:
-                    del self.messages[:10000]
+                if len(self.messages) > 500000:
+                    del self.messages[:250000]
                 self._cv.notify_all()
 
     def close(self) -> None:
@@ -81,6 +81,13 @@ class Client:
                     return None
                 self._cv.wait(left)
 
+    def _index_after(self, m) -> int:
+        with self._cv:
+            for k in range(len(self.messages) - 1, -1, -1):
+                if self.messages[k] is m:
+                    return k + 1
+        return 0
+
     def all(self, kind: str, since: int = 0, system: int | None = None) -> list:
         system = self.target_system if system is None else system
         with self._cv:
@@ -114,3 +121,52 @@ class Client:
                  acc=(0.0, 0.0, 0.0), yaw: float = 0.0, yaw_rate: float = 0.0) -> None:
         self.mav.set_position_target_local_ned_send(0, self.target_system, 1, frame, mask, *pos,
                                                     *vel, *acc, yaw, yaw_rate)
+
+    # --- mission protocol (the ground station's side) -----------------------------------
+    def upload_mission(self, items: list[tuple], mission_type: int = 0, timeout: float = 3.0,
+                       skip_first_request: bool = False):
+        """Upload items (frame, command, p1, p2, p3, p4, x, y, z) as MISSION_ITEM_INT; returns
+        the MISSION_ACK (None on timeout).  x, y are already scaled integers."""
+        since = self.mark()
+        self.mav.mission_count_send(self.target_system, 1, len(items), mission_type)
+        skipped = not skip_first_request
+        end = time.monotonic() + timeout * (len(items) + 1)
+        while time.monotonic() < end:
+            m = self.wait(("MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"), since=since,
+                          timeout=timeout)
+            if m is None:
+                return None
+            since = self._index_after(m)
+            if m.get_type() == "MISSION_ACK":
+                return m
+            if not skipped:
+                skipped = True
+                continue
+            frame, command, p1, p2, p3, p4, x, y, z = items[m.seq]
+            self.mav.mission_item_int_send(self.target_system, 1, m.seq, frame, command,
+                                           int(m.seq == 0), 1, p1, p2, p3, p4, x, y, z,
+                                           mission_type)
+        return None
+
+    def download_mission(self, mission_type: int = 0, timeout: float = 2.0) -> list | None:
+        since = self.mark()
+        self.mav.mission_request_list_send(self.target_system, 1, mission_type)
+        count = self.wait("MISSION_COUNT", since=since, timeout=timeout)
+        if count is None:
+            return None
+        items = []
+        for seq in range(count.count):
+            since = self.mark()
+            self.mav.mission_request_int_send(self.target_system, 1, seq, mission_type)
+            it = self.wait("MISSION_ITEM_INT", lambda m, s=seq: m.seq == s, since=since,
+                           timeout=timeout)
+            if it is None:
+                return None
+            items.append(it)
+        self.mav.mission_ack_send(self.target_system, 1, 0, mission_type)
+        return items
+
+    def clear_mission(self, mission_type: int = 0, timeout: float = 2.0):
+        since = self.mark()
+        self.mav.mission_clear_all_send(self.target_system, 1, mission_type)
+        return self.wait("MISSION_ACK", since=since, timeout=timeout)
