@@ -1,0 +1,128 @@
+"""`mortar run PLAN --agents DIR` (fly a plan file on real vehicles) and `mortar demo
+[MISSION]` (plan, start the SITL mock in-process, fly at speed-up, check the wall)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from planner.fields import InputError, Problem
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("run", help="fly a plan file on the vehicles named by agent configs",
+                       description="Connect to every vehicle of the plan (agent configs), run "
+                                   "preflight checks, fly the plan; on Ctrl-C or a fatal fault "
+                                   "every vehicle holds, then lands.")
+    p.add_argument("plan", metavar="PLAN", help="plan file (.json or .yaml)")
+    p.add_argument("--agents", default=None, metavar="DIR",
+                   help="directory of agent configs (default: the shipped configs/agents/)")
+    p.add_argument("--mission", default=None, metavar="FILE",
+                   help="mission file, for the geofence and brick sizes (default: found by "
+                        "the plan's mission name in configs/missions/)")
+    p.add_argument("-o", "--output", default="mortar-run", metavar="DIR",
+                   help="where the log, summary and charts go (default: mortar-run/)")
+    p.add_argument("--quiet", action="store_true", help="no progress lines")
+    p.set_defaults(handler=cmd_run)
+
+    d = sub.add_parser("demo", help="plan a mission, fly it in the SITL mock, check the wall",
+                       description="Plan the mission (default paper_mission1) with the gpgp "
+                                   "solver, start the SITL mock in-process, fly the plan at "
+                                   "speed-up, check the wall with the mock's world report, "
+                                   "print the summary and write charts and log. Exits non-zero "
+                                   "if the wall is not right.")
+    d.add_argument("mission", nargs="?", default=None, metavar="MISSION",
+                   help="mission file (default: the built-in paper_mission1)")
+    d.add_argument("-o", "--output", default="mortar-demo", metavar="DIR",
+                   help="output directory (default: mortar-demo/)")
+    d.add_argument("--speedup", type=float, default=5.0,
+                   help="simulated seconds per wall second (default 5)")
+    d.add_argument("--flavour", choices=("px4", "ardupilot"), default=None,
+                   help="autopilot flavour of every simulated vehicle (default: each agent "
+                        "config's)")
+    d.add_argument("--solver", default="gpgp", help="planner engine (default gpgp)")
+    d.add_argument("--quiet", action="store_true", help="no progress lines")
+    d.set_defaults(handler=cmd_demo)
+
+
+def _say(text: str) -> None:
+    print(text, flush=True)
+
+
+def load_agents(directory: Path) -> dict:
+    from planner.agent_config import load_agent_config
+
+    problems: list[Problem] = []
+    configs = {}
+    files = sorted(directory.glob("*.yaml")) + sorted(directory.glob("*.yml"))
+    if not files:
+        raise InputError([Problem("", "no agent configs (*.yaml) here", str(directory))])
+    for f in files:
+        cfg = load_agent_config(f, problems)
+        if cfg is not None:
+            configs[cfg.id] = cfg
+    if problems:
+        raise InputError(problems)
+    return configs
+
+
+def fence_of(mission):
+    from executive.preflight import Fence
+
+    a = mission.arena
+    return Fence(a.x_min, a.x_max, a.y_min, a.y_max, a.ceiling)
+
+
+def heights_of(mission) -> dict[str, float]:
+    return {c: b.height for c, b in mission.bricks.items()}
+
+
+def _find_mission(plan, given: str | None):
+    from mortar.paths import MISSIONS
+    from planner.mission import load_mission
+
+    if given:
+        return load_mission(given)
+    candidate = MISSIONS / f"{plan.mission_name}.yaml"
+    if candidate.exists():
+        m = load_mission(candidate)
+        if m.sha256 == plan.mission_sha256:
+            return m
+    return None
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from executive.clock import WallClock
+    from executive.mission_run import fly_plan, print_summary
+    from mortar.paths import AGENTS
+    from planner.plan import read_plan
+
+    plan = read_plan(args.plan)
+    configs = load_agents(Path(args.agents) if args.agents else AGENTS)
+    mission = _find_mission(plan, args.mission)
+    if mission is None:
+        _say("note: mission file not found or changed since planning: geofence check off, "
+             "brick heights 0.2 m")
+    result = fly_plan(plan, configs, WallClock(), Path(args.output),
+                      fence_of(mission) if mission else None,
+                      heights_of(mission) if mission else None, _say, not args.quiet)
+    if result.refused:
+        print(f"error: not started — {result.refused}", file=sys.stderr)
+        return 2
+    print_summary(result.summary, _say)
+    for name, path in result.files.items():
+        _say(f"{name}: {path}")
+    return 0 if result.ok else 1
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    from executive.demo import run_demo
+
+    return run_demo(args.mission, Path(args.output), speedup=args.speedup,
+                    flavour=args.flavour, solver=args.solver, progress=not args.quiet,
+                    say=_say)
+
+
+__all__ = ["register", "time"]

@@ -1,0 +1,166 @@
+"""Runs a plan: one runner per agent, all ticked from this loop at their setpoint rates;
+the first failure (or Ctrl-C) stops every runner and brings every vehicle to a safe
+state — hold, then land — and says so."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable
+
+from executive.events import Board
+from executive.log import ExecLog
+from executive.runner import ActionFailed, Context, Runner
+from executive.uav import UavRunner
+from executive.ugv import UgvRunner
+from mavlink_iface.link import Clock, Link
+from mavlink_iface.telemetry import ON_GROUND
+from planner.agent_config import AgentConfig
+from planner.plan import Plan
+
+LAND_WAIT_S = 60.0
+
+
+@dataclass
+class Outcome:
+    ok: bool
+    failure: str = ""                       # first failure, "" when the plan completed
+    failed_agent: str = ""
+    safe_state: list[str] = field(default_factory=list)   # one line per vehicle
+    duration_s: float = 0.0                 # plan clock at the end
+
+
+def build_runners(plan: Plan, configs: dict[str, AgentConfig], links: dict[str, Link],
+                  ctx: Context) -> list[Runner]:
+    runners: list[Runner] = []
+    for agent, entry in plan.agents.items():
+        cfg = configs[agent]
+        cls = UavRunner if cfg.type == "uav" else UgvRunner
+        runners.append(cls(cfg, links[agent], entry["actions"], ctx))
+    return runners
+
+
+class Executive:
+    def __init__(self, plan: Plan, configs: dict[str, AgentConfig], links: dict[str, Link],
+                 clock: Clock, log: ExecLog, brick_heights: dict[str, float] | None = None,
+                 say: Callable[[str], None] = lambda s: None):
+        self.plan = plan
+        self.clock = clock
+        self.links = links
+        self.log = log
+        self.say = say
+        self.ctx = Context(Board(), log, configs, dict(brick_heights or {}))
+        self.runners = build_runners(plan, configs, links, self.ctx)
+        self.stop_requested = ""
+
+    def run(self) -> Outcome:
+        clock = self.clock
+        self.ctx.t0 = t0 = clock.now()
+        for r in self.runners:
+            r.next_tick = t0
+            r.now = t0
+        failure: ActionFailed | None = None
+        try:
+            while True:
+                now = clock.now()
+                for r in self.runners:
+                    if r.done or r.next_tick > now:
+                        continue
+                    try:
+                        r.tick(now)
+                    except ActionFailed as exc:
+                        failure = exc
+                        break
+                    r.next_tick += r.period
+                    if r.next_tick < now - 2 * r.period:     # we fell behind: do not burst
+                        r.next_tick = now + r.period
+                if failure or self.stop_requested or all(r.done for r in self.runners):
+                    break
+                pending = [r.next_tick for r in self.runners if not r.done]
+                wait = min(pending) - clock.now()
+                if wait > 0:
+                    clock.sleep(wait)
+        except KeyboardInterrupt:
+            self.stop_requested = "interrupted (Ctrl-C)"
+        end_t = clock.now() - t0
+        if failure is None and not self.stop_requested:
+            return Outcome(True, duration_s=end_t)
+        reason = str(failure) if failure else self.stop_requested
+        agent = failure.agent if failure else ""
+        if failure:
+            self.ctx.board.fail(failure.action, failure.reason)
+            self.log.add(end_t, failure.agent, failure.action, "failed", None, failure.reason)
+        self.say(f"FAILURE: {reason}")
+        self.say("bringing every vehicle to a safe state: hold, then land")
+        lines = safe_state(self.runners, clock, self.log, t0)
+        for line in lines:
+            self.say("  " + line)
+        return Outcome(False, reason, agent, lines, end_t)
+
+
+def safe_state(runners: list[Runner], clock: Clock, log: ExecLog, t0: float) -> list[str]:
+    """Hold every vehicle, then land every UAV; returns what each vehicle did."""
+    for r in runners:
+        r.streaming = False
+        r.done = True
+    report: dict[str, list[str]] = {r.id: [] for r in runners}
+
+    def run_all(make) -> dict[str, bool]:
+        trackers = {}
+        for r in runners:
+            tr = make(r)
+            if tr is not None:
+                trackers[r.id] = tr
+        results = {}
+        while len(results) < len(trackers):
+            for rid, tr in trackers.items():
+                if rid not in results:
+                    res = tr.poll()
+                    if res is not None:
+                        results[rid] = res
+            clock.sleep(0.02)
+        out = {}
+        for rid, res in results.items():
+            out[rid] = res.ok
+            report[rid].append(f"{res.describe()}")
+        return out
+
+    def hold(r: Runner):
+        t = r.cfg.timeouts
+        return r.link.mode_tracker("HOLD", t.command_s, t.command_retries)
+
+    held = run_all(hold)
+    for r in runners:
+        log.add(clock.now() - t0, r.id, "", "safe_state",
+                None if r.position() is None else r.position(),
+                "hold " + ("accepted" if held.get(r.id) else "FAILED"))
+
+    def land(r: Runner):
+        if r.cfg.type != "uav":
+            return None
+        tel = r.link.tel
+        if tel.landed_state == ON_GROUND and not tel.armed:
+            report[r.id].append("already on the ground")
+            return None
+        t = r.cfg.timeouts
+        return r.link.mode_tracker("LAND", t.command_s, t.command_retries)
+
+    landing = run_all(land)
+    end = clock.now() + LAND_WAIT_S
+    waiting = {rid for rid, ok in landing.items() if ok}
+    by_id = {r.id: r for r in runners}
+    while waiting and clock.now() < end:
+        for rid in list(waiting):
+            tel = by_id[rid].link.tel
+            if tel.landed_state == ON_GROUND or not tel.armed:
+                waiting.discard(rid)
+                report[rid].append("landed")
+                log.add(clock.now() - t0, rid, "", "landed", by_id[rid].position())
+        clock.sleep(0.05)
+    for rid in waiting:
+        report[rid].append(f"still not landed after {LAND_WAIT_S:g} s")
+    lines = []
+    for r in runners:
+        alive = r.link.alive()
+        status = "" if alive else " — link lost: the vehicle's own failsafe must act"
+        lines.append(f"{r.id}: " + "; ".join(report[r.id]) + status)
+    return lines

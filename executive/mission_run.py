@@ -1,0 +1,115 @@
+"""One execution end to end, shared by `mortar run` and `mortar demo`: open a link per
+agent, preflight, fly the plan, write the log, the summary and the Gantt charts."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+from executive.executor import Executive, Outcome
+from executive.log import ExecLog, Record
+from executive.preflight import Check, Fence, preflight
+from executive.summary import Summary, format_summary, summarise
+from mavlink_iface.link import Clock, Link
+from planner.agent_config import AgentConfig
+from planner.plan import Plan
+
+PROGRESS_EVENTS = ("start", "done", "failed", "wait", "armed", "airborne", "landed",
+                   "grab", "release")
+
+
+@dataclass
+class RunResult:
+    ok: bool
+    checks: list[Check] = field(default_factory=list)
+    refused: str = ""                   # preflight refusal, "" if it started
+    outcome: Outcome | None = None
+    summary: Summary | None = None
+    files: dict[str, Path] = field(default_factory=dict)
+
+
+def open_links(configs: dict[str, AgentConfig], clock: Clock) -> dict[str, Link]:
+    links = {}
+    for aid, cfg in configs.items():
+        links[aid] = Link(aid, cfg.url, cfg.system_id, clock, flavour=cfg.autopilot,
+                          vehicle=cfg.type, component_id=cfg.component_id,
+                          heartbeat_timeout_s=cfg.timeouts.heartbeat_s).open()
+    return links
+
+
+def progress_printer(say: Callable[[str], None], verbose: bool = False):
+    def echo(r: Record) -> None:
+        if verbose or r.event in PROGRESS_EVENTS:
+            what = r.action or ""
+            extra = f" {r.detail}" if r.detail else ""
+            say(f"[{r.t:7.1f} s] {r.agent:<5} {r.event:<8} {what}{extra}")
+    return echo
+
+
+def fly_plan(plan: Plan, configs: dict[str, AgentConfig], clock: Clock, out_dir: Path | None,
+             fence: Fence | None = None, brick_heights: dict[str, float] | None = None,
+             say: Callable[[str], None] = print, progress: bool = True,
+             world_report: Callable[[], dict] | None = None) -> RunResult:
+    """Connect, preflight, execute; `world_report` (a simulator's) is folded into the summary."""
+    missing = [a for a in plan.agents if a not in configs]
+    if missing:
+        return RunResult(False, refused=f"no agent config for {', '.join(missing)}")
+    configs = {a: configs[a] for a in plan.agents}
+    links = open_links(configs, clock)
+    files: dict[str, Path] = {}
+    try:
+        say(f"preflight: {len(configs)} vehicle(s)")
+        checks = preflight(configs, links, clock,
+                           {a: e["actions"] for a, e in plan.agents.items()}, fence)
+        for c in checks:
+            say("  " + c.line())
+        bad = [c for c in checks if not c.ok]
+        if bad:
+            reason = "; ".join(f"{c.agent}: {c.name} — {c.detail}" for c in bad)
+            say(f"refusing to start: {reason}")
+            return RunResult(False, checks, refused=reason)
+        log_path = out_dir / "execution.jsonl" if out_dir else None
+        log = ExecLog(log_path, progress_printer(say) if progress else None)
+        if log_path:
+            files["log"] = log_path
+        say("all preflight checks passed: executing the plan")
+        executive = Executive(plan, configs, links, clock, log, brick_heights, say)
+        outcome = executive.run()
+        log.close()
+        wall = world_report() if world_report else None
+        summary = summarise(plan, log.records, outcome.failure, wall)
+        if out_dir:
+            files.update(write_outputs(plan, summary, out_dir, outcome))
+        ok = outcome.ok and summary.ok and (wall is None or bool(wall.get("ok")))
+        return RunResult(ok, checks, "", outcome, summary, files)
+    finally:
+        for link in links.values():
+            link.close()
+
+
+def write_outputs(plan: Plan, summary: Summary, out_dir: Path, outcome: Outcome
+                  ) -> dict[str, Path]:
+    from planner.gantt import draw_gantt
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    files = {}
+    d = summary.to_dict()
+    d["safe_state"] = outcome.safe_state
+    files["summary"] = out_dir / "summary.json"
+    files["summary"].write_text(json.dumps(d, indent=1) + "\n", encoding="utf-8")
+    files["gantt_plan"] = draw_gantt(plan, out_dir / "gantt-plan.png")
+    m = summary
+    title = (f"{plan.mission_name}: planned {m.planned_makespan_s:.1f} s, executed "
+             + (f"{m.executed_makespan_s:.1f} s" if m.executed_makespan_s is not None
+                else "incomplete")
+             + f", {m.bricks_placed_count}/{m.bricks_planned} bricks placed")
+    files["gantt_executed"] = draw_gantt(plan, out_dir / "gantt-executed.png",
+                                         executed=summary.executed_entries(), title=title)
+    return files
+
+
+def print_summary(summary: Summary, say: Callable[[str], None] = print) -> None:
+    for line in format_summary(summary).splitlines():
+        say(line)

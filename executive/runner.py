@@ -1,0 +1,221 @@
+"""The base of every agent's runner: its plan actions in order, each started only when its
+`after` actions have really finished (on any agent), each with a timeout, all stepped by
+one tick at the agent's setpoint rate.
+
+A runner's program is a generator: `yield` waits one tick.  After each step the runner
+sends one setpoint if it is streaming — the only place setpoints come from, so a stalled
+executive stops the stream and the vehicle's own failsafe sees it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Iterator
+
+from executive.events import Board
+from executive.log import ExecLog
+from mavlink_iface import frames
+from mavlink_iface.link import CommandResult, CommandTracker, Link
+from planner.agent_config import AgentConfig
+from planner.plan import Action
+
+
+class ActionFailed(Exception):
+    """An agent cannot go on; the message says which agent, which action and why."""
+
+    def __init__(self, agent: str, action: str, reason: str):
+        self.agent, self.action, self.reason = agent, action, reason
+        where = f"{action}" if action else agent
+        super().__init__(f"{where}: {reason}")
+
+
+@dataclass
+class Context:
+    """What all runners of one execution share."""
+
+    board: Board
+    log: ExecLog
+    configs: dict[str, AgentConfig]
+    brick_heights: dict[str, float] = field(default_factory=dict)   # colour -> m
+    t0: float = 0.0                                                  # clock time of plan t=0
+
+    def height(self, colour: str) -> float:
+        return self.brick_heights.get(colour, 0.2)
+
+
+def action_timeout(action: Action, cfg: AgentConfig) -> float:
+    """Planned duration × factor + margin (agent config timeouts)."""
+    planned = max(0.0, action.end_s - action.start_s)
+    return planned * cfg.timeouts.action_factor + cfg.timeouts.action_margin_s
+
+
+class Runner:
+    """One agent: steps its program each tick; subclasses define the actions."""
+
+    def __init__(self, cfg: AgentConfig, link: Link, actions: list[Action], ctx: Context):
+        self.cfg = cfg
+        self.id = cfg.id
+        self.link = link
+        self.actions = list(actions)
+        self.ctx = ctx
+        self.period = 1.0 / cfg.setpoint_rate_hz
+        self.next_tick = 0.0
+        self.now = 0.0
+        self.streaming = False
+        self.current: Action | None = None
+        self.pending: Action | None = None        # the action being waited for
+        self.deadline: float | None = None
+        self.done = False
+        self.error: ActionFailed | None = None
+        self.ticks = 0
+        self._program: Iterator | None = None
+
+    # -- clock and log --------------------------------------------------------------------
+    @property
+    def t(self) -> float:
+        """Plan clock: seconds since the execution started."""
+        return self.now - self.ctx.t0
+
+    def position(self) -> tuple[float, float, float] | None:
+        """Measured position, mission ENU."""
+        p = self.link.tel.position_ned
+        return None if p is None else frames.ned_to_enu(p, self.cfg.home)
+
+    def yaw(self) -> float:
+        return frames.yaw_ned_to_enu(self.link.tel.yaw_ned)
+
+    def log(self, event: str, detail: str = "", action: str | None = None) -> None:
+        aid = self.current.id if action is None and self.current else (action or "")
+        self.ctx.log.add(self.t, self.id, aid, event, self.position(), detail)
+
+    def fail(self, reason: str) -> ActionFailed:
+        return ActionFailed(self.id, self.current.id if self.current else "", reason)
+
+    # -- stepping -------------------------------------------------------------------------
+    def tick(self, now: float) -> None:
+        """One step of the program, then one setpoint (if streaming)."""
+        self.now = now
+        self.ticks += 1
+        if self.done:
+            return
+        if not self.link.alive(now):
+            silence = self.link.silence_s(now)
+            what = "never answered" if silence == float("inf") else \
+                f"no heartbeat for {silence:.1f} s"
+            raise self.fail(f"link lost ({what})")
+        if self.deadline is not None and now > self.deadline and self.current:
+            planned = self.current.end_s - self.current.start_s
+            elapsed = self.t - self.ctx.board.started[self.current.id]
+            raise self.fail(f"timed out after {elapsed:.1f} s (planned {planned:.1f} s, limit "
+                            f"{action_timeout(self.current, self.cfg):.1f} s)")
+        pos = self.position()
+        if pos is not None:
+            self.ctx.board.positions[self.id] = pos
+        if self._program is None:
+            self._program = self.program()
+        try:
+            next(self._program)
+        except StopIteration:
+            self.done = True
+        if self.streaming:
+            self.send_setpoint()
+
+    def send_setpoint(self) -> None:
+        raise NotImplementedError
+
+    def program(self) -> Iterator:
+        yield from self.prepare()
+        for action in self.actions:
+            yield from self.wait_for(action)
+            yield from self.begin(action)
+            yield from self.perform(action)
+            self.end(action)
+        yield from self.finish()
+
+    def prepare(self) -> Iterator:
+        return iter(())
+
+    def finish(self) -> Iterator:
+        return iter(())
+
+    def perform(self, action: Action) -> Iterator:
+        raise NotImplementedError
+
+    # -- actions --------------------------------------------------------------------------
+    def wait_for(self, action: Action) -> Iterator:
+        """Hover (keep streaming) until every `after` action has really finished."""
+        board = self.ctx.board
+        self.pending = action
+        if not board.ready(action.after):
+            self.log("wait", "for " + ", ".join(board.waiting_for(action.after)), action.id)
+            while not board.ready(action.after):
+                yield from self.idle()
+
+    @property
+    def brick(self) -> str | None:
+        """The brick of the current (or awaited) action."""
+        a = self.current or self.pending
+        return a.brick if a else None
+
+    def idle(self) -> Iterator:
+        """One tick of waiting (runners may move out of others' way here)."""
+        yield
+
+    def begin(self, action: Action) -> Iterator:
+        """Start the action; joint partners start together."""
+        if action.partners:
+            key = f"{action.brick}/{action.action}/start"
+            r = self.ctx.board.meet(key, self.id, action.partners, self.now)
+            while not r.complete:
+                yield from self.idle()
+        self.current = action
+        self.pending = None
+        self.ctx.board.start(action.id, self.t)
+        self.deadline = self.now + action_timeout(action, self.cfg)
+        self.log("start", action=action.id)
+        return
+        yield
+
+    def end(self, action: Action) -> None:
+        self.ctx.board.finish(action.id, self.t)
+        self.log("done", action=action.id)
+        self.current = None
+        self.deadline = None
+
+    def meet(self, step: str, duration: float = 0.0) -> Iterator:
+        """Joint partners of the current action wait for each other at `step`."""
+        a = self.current
+        if a is None or not a.partners:
+            return None
+        r = self.ctx.board.meet(f"{a.brick}/{a.action}/{step}", self.id, a.partners, self.now,
+                                duration)
+        while not r.complete:
+            yield
+        return r
+
+    def await_command(self, tracker: CommandTracker, what: str) -> Iterator:
+        """Poll a command (streaming goes on) until it is accepted/confirmed, or fail."""
+        while True:
+            result = tracker.poll()
+            if result is not None:
+                break
+            yield
+        if not result.ok:
+            raise self.fail(f"{what} failed — {result.describe()}")
+        return result
+
+    def poll_command(self, tracker: CommandTracker) -> Iterator:
+        while True:
+            result = tracker.poll()
+            if result is not None:
+                return result
+            yield
+
+    def wait(self, seconds: float) -> Iterator:
+        end = self.now + seconds
+        while self.now < end:
+            yield
+
+
+def command_ok(result: CommandResult | None) -> bool:
+    return result is not None and result.ok

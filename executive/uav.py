@@ -1,0 +1,328 @@
+"""The UAV runner: GP/PU/GW/PD as jerk-limited motions streamed as position + velocity +
+acceleration setpoints, the gripper, take-off and landing — in both autopilot flavours.
+
+GP: take off if landed, fly to above the pile at cruise altitude.  PU: descend, grab,
+confirm the brick is held, climb.  GW: fly to above the slot.  PD: descend, release,
+climb.  Joint bricks: partners meet before every motion and fly it with one common
+duration, so their offsets (the brick's grip span) stay fixed.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Iterator
+
+from executive.runner import Runner
+from executive.trajectory import Limits, Motion, State, plan_motion
+from mavlink_iface import frames, modes
+from mavlink_iface.link import mav
+from mavlink_iface.telemetry import GRIPPER_HOLDING, IN_AIR, ON_GROUND, TAKEOFF
+from planner.plan import Action
+
+SETTLE_XY_M = 0.03         # position error before a grab
+PLACE_XY_M = 0.015         # position error before a release (the wall allows 0.05 m)
+SETTLE_SPEED = 0.08        # m/s
+PLACE_CLEARANCE_M = 0.01   # brick bottom above its support when released
+GRASP_WAIT_S = 3.0         # for the gripper to report holding
+TAKEOFF_TOL_M = 0.3
+STREAM_BEFORE_OFFBOARD_S = 1.2
+ARM_RETRY_S = 1.0
+
+
+class UavRunner(Runner):
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        c = self.cfg
+        self.limits = Limits(c.v_max, c.vz_max, c.a_max, c.j_max)
+        self.sp: State | None = None
+        self.sp_yaw = math.radians(c.home_yaw_deg)
+        self.stream_since: float | None = None
+        self.flavour = c.autopilot
+
+    # -- setpoints ------------------------------------------------------------------------
+    def send_setpoint(self) -> None:
+        if self.sp is None:
+            return
+        h = self.cfg.home
+        self.link.send_position_target(frames.enu_to_ned(self.sp.pos, h),
+                                       frames.enu_vec_to_ned(self.sp.vel),
+                                       frames.enu_vec_to_ned(self.sp.acc),
+                                       frames.yaw_enu_to_ned(self.sp_yaw))
+
+    def start_stream(self) -> None:
+        if self.sp is None:
+            self.sp = State(self.position() or tuple(self.cfg.home))
+        if not self.streaming:
+            self.streaming = True
+            self.stream_since = self.now
+
+    def hover_here(self) -> None:
+        self.sp = State(self.position() or tuple(self.cfg.home))
+
+    # -- geometry -------------------------------------------------------------------------
+    def body_point(self, grip_enu, yaw: float) -> tuple[float, float, float]:
+        """Vehicle origin that puts the gripping point at `grip_enu` with heading `yaw`."""
+        ox, oy, oz = self.cfg.gripper.offset      # body frame: x forward, y left, z up
+        rx, ry = frames.rotate(ox, oy, yaw)
+        return (grip_enu[0] - rx, grip_enu[1] - ry, grip_enu[2] - oz)
+
+    def cruise(self, action: Action | None = None) -> float:
+        a = action or self.current
+        alts = [self.cfg.cruise_altitude]
+        if a is not None and a.partners:
+            alts += [self.ctx.configs[p].cruise_altitude for p in a.partners
+                     if p in self.ctx.configs]
+        return max(alts)
+
+    # -- motion ---------------------------------------------------------------------------
+    def fly(self, goal, step: str, sync: bool = True) -> Iterator:
+        """One jerk-limited leg from the current setpoint to rest at `goal`."""
+        start = self.sp
+        own = plan_motion(start, goal, self.limits)
+        motion: Motion = own
+        t0 = self.now
+        if sync and self.current is not None and self.current.partners:
+            r = yield from self.meet(step, own.duration)
+            t0 = r.start_t
+            if r.duration > own.duration + 1e-3:
+                motion = plan_motion(start, goal, self.limits, minimum_duration=r.duration)
+        while True:
+            t = self.now - t0
+            self.sp = motion.at(t)
+            if t >= motion.duration:
+                break
+            yield
+        self.sp = State(tuple(goal))
+
+    def climb_to(self, z: float, step: str) -> Iterator:
+        p = self.sp.pos
+        if abs(p[2] - z) > 0.05 or (self.current and self.current.partners):
+            yield from self.fly((p[0], p[1], z), step)
+
+    def settle(self, tol_xy: float, what: str, timeout_s: float = 15.0) -> Iterator:
+        """Hover at the setpoint until the vehicle is there and nearly still."""
+        end = self.now + timeout_s
+        while True:
+            p = self.position()
+            v = self.link.tel.velocity_ned
+            if p is not None:
+                err = math.hypot(p[0] - self.sp.pos[0], p[1] - self.sp.pos[1])
+                if err <= tol_xy and abs(p[2] - self.sp.pos[2]) <= 0.05 \
+                        and math.sqrt(sum(x * x for x in v)) <= SETTLE_SPEED:
+                    return
+            if self.now > end:
+                raise self.fail(f"did not settle {what} within {timeout_s:g} s "
+                                f"(position error {err:.3f} m)" if p else
+                                f"no position while settling {what}")
+            yield
+
+    # -- airspace --------------------------------------------------------------------------
+    def claim(self, xy) -> Iterator:
+        """Wait (out of others' way) until the column at `xy` is ours."""
+        board = self.ctx.board
+        if not board.claim(self.id, xy, self.brick):
+            self.log("wait", f"for airspace at ({xy[0]:.1f}, {xy[1]:.1f})")
+            while not board.claim(self.id, xy, self.brick):
+                yield from self.idle()
+
+    def free(self) -> None:
+        self.ctx.board.free(self.id)
+
+    def idle(self) -> Iterator:
+        """Hover; if hovering near a column another UAV claims or wants, make way first."""
+        if self.sp is not None and self.in_air():
+            here = self.sp.pos
+            if self.ctx.board.in_the_way(self.id, here, self.brick):
+                spot = self.park_spot()
+                self.log("make_way", f"to ({spot[0]:.1f}, {spot[1]:.1f})")
+                yield from self.fly((spot[0], spot[1], here[2]), "park", sync=False)
+                return
+        yield
+
+    def park_spot(self) -> tuple[float, float]:
+        """The nearest point on the way home that is clear of others' columns."""
+        here, home = self.sp.pos, self.cfg.home
+        d = math.hypot(home[0] - here[0], home[1] - here[1])
+        steps = max(1, int(d / 0.5))
+        for k in range(1, steps + 1):
+            f = k / steps
+            p = (here[0] + f * (home[0] - here[0]), here[1] + f * (home[1] - here[1]))
+            if not self.ctx.board.in_the_way(self.id, (p[0], p[1]), self.brick):
+                return p
+        return (home[0], home[1])
+
+    # -- program --------------------------------------------------------------------------
+    def prepare(self) -> Iterator:
+        if self.flavour == "px4" and self.actions:
+            self.start_stream()          # PX4 needs setpoints before OFFBOARD
+        yield
+
+    def perform(self, action: Action) -> Iterator:
+        self.sp_yaw = math.radians(action.yaw_deg)
+        yield from {"GP": self.go_to_pile, "PU": self.pick_up, "GW": self.go_to_wall,
+                    "PD": self.place}[action.action](action)
+
+    def in_air(self) -> bool:
+        t = self.link.tel
+        if t.landed_state in (IN_AIR, TAKEOFF):
+            return True
+        if t.landed_state == ON_GROUND or not t.armed:
+            return False
+        p = self.position()
+        return p is not None and p[2] - self.cfg.home[2] > 0.3
+
+    def take_off(self, altitude: float) -> Iterator:
+        link, tout = self.link, self.cfg.timeouts
+        control = modes.control_mode(self.flavour)
+        if self.flavour == "px4":
+            self.start_stream()
+            self.hover_here()
+            while self.now - self.stream_since < STREAM_BEFORE_OFFBOARD_S:
+                yield
+            yield from self.await_command(link.mode_tracker(control, tout.command_s,
+                                                            tout.command_retries),
+                                          f"switching to {control}")
+            yield from self.arm()
+            self.log("armed")
+            yield from self.fly(self._above_here(altitude), "takeoff", sync=False)
+        else:
+            self.streaming = False
+            yield from self.await_command(link.mode_tracker(control, tout.command_s,
+                                                            tout.command_retries),
+                                          f"switching to {control}")
+            yield from self.arm()
+            self.log("armed")
+            rel = altitude - self.cfg.home[2]
+            yield from self.await_command(link.takeoff_tracker(rel, tout.command_s,
+                                                               tout.command_retries), "take-off")
+            end = self.now + 10.0 + rel / max(0.1, self.cfg.vz_max) * 3
+            while True:
+                p = self.position()
+                if p is not None and p[2] >= altitude - TAKEOFF_TOL_M:
+                    break
+                if self.now > end:
+                    raise self.fail(f"take-off to {altitude:g} m did not reach it")
+                yield
+            self.hover_here()
+            self.sp = State((self.sp.pos[0], self.sp.pos[1], self.sp.pos[2]))
+            self.start_stream()
+            yield from self.fly(self._above_here(altitude), "takeoff", sync=False)
+        self.log("airborne")
+
+    def _above_here(self, z: float):
+        p = self.sp.pos
+        return (p[0], p[1], z)
+
+    def arm(self) -> Iterator:
+        """Arm, retrying while the vehicle says it is not ready (up to timeouts.arm_s)."""
+        tout = self.cfg.timeouts
+        end = self.now + tout.arm_s
+        while True:
+            tracker = self.link.arm_tracker(True, tout.command_s, tout.command_retries)
+            result = yield from self.poll_command(tracker)
+            if result.ok:
+                return
+            if result.status == "unknown" or self.now + ARM_RETRY_S > end:
+                raise self.fail(f"arming refused — {result.describe()}")
+            yield from self.wait(ARM_RETRY_S)
+
+    def go_to_pile(self, a: Action) -> Iterator:
+        alt = self.cruise(a)
+        if not self.in_air():
+            yield from self.take_off(alt)
+        if self.sp is None:
+            self.start_stream()
+        yield from self.climb_to(alt, "climb")
+        above = self.body_point((a.target[0], a.target[1], 0.0), math.radians(a.yaw_deg))
+        yield from self.claim(above[:2])
+        yield from self.fly((above[0], above[1], alt), "transit")
+
+    def go_to_wall(self, a: Action) -> Iterator:
+        alt = self.cruise(a)
+        yield from self.climb_to(alt, "climb")
+        above = self.body_point((a.target[0], a.target[1], 0.0), math.radians(a.yaw_deg))
+        yield from self.claim(above[:2])
+        yield from self.fly((above[0], above[1], alt), "transit")
+
+    def _grip_height(self, a: Action, clearance: float = 0.0) -> float:
+        """The gripping point's height: the brick's top (in the pile or in its slot)."""
+        return a.target[2] + self.ctx.height(a.colour) / 2 + clearance
+
+    def pick_up(self, a: Action) -> Iterator:
+        yaw = math.radians(a.yaw_deg)
+        low = self.body_point((a.target[0], a.target[1], self._grip_height(a)), yaw)
+        yield from self.fly(low, "descend")
+        yield from self.settle(SETTLE_XY_M, "over the brick")
+        yield from self.meet("grab")
+        yield from self.grip(True, a)
+        yield from self.meet("held")
+        yield from self.climb_to(self.cruise(a), "climb")
+        self.free()
+
+    def place(self, a: Action) -> Iterator:
+        yaw = math.radians(a.yaw_deg)
+        low = self.body_point((a.target[0], a.target[1], self._grip_height(a, PLACE_CLEARANCE_M)),
+                              yaw)
+        yield from self.fly(low, "descend")
+        yield from self.settle(PLACE_XY_M, "over the slot")
+        if self.link.tel.gripper is not None and self.link.tel.gripper != GRIPPER_HOLDING \
+                and self.cfg.gripper.confirm == "gripper_state":
+            raise self.fail(f"no brick in the gripper before release (gripper reports "
+                            f"{_gripper_name(self.link.tel.gripper)})")
+        yield from self.meet("release")
+        yield from self.grip(False, a)
+        yield from self.meet("released")
+        yield from self.climb_to(self.cruise(a), "climb")
+        self.free()
+
+    def grip(self, grab: bool, a: Action) -> Iterator:
+        g, tout = self.cfg.gripper, self.cfg.timeouts
+        what = "grab" if grab else "release"
+        tracker = self.link.gripper_tracker(grab, g.instance, tout.command_s,
+                                            tout.command_retries)
+        yield from self.await_command(tracker, f"gripper {what}")
+        if g.confirm == "gripper_state":
+            end = self.now + GRASP_WAIT_S
+            # a joint partner's release leaves our gripper closed on nothing: not holding
+            while (self.link.tel.gripper != GRIPPER_HOLDING) if grab else \
+                    (self.link.tel.gripper in (None, GRIPPER_HOLDING)):
+                if self.now > end:
+                    state = self.link.tel.gripper
+                    raise self.fail(
+                        f"{'grasp not confirmed' if grab else 'release not confirmed'}: gripper "
+                        f"reports {_gripper_name(state)} after {GRASP_WAIT_S:g} s")
+                yield
+        self.log("grab" if grab else "release", a.brick)
+
+    def finish(self) -> Iterator:
+        """Plan done: fly home at cruise altitude and land there."""
+        if not self.actions or self.sp is None:
+            return
+        alt = self.cfg.cruise_altitude
+        yield from self.climb_to(alt, "home-climb")
+        h = self.cfg.home
+        yield from self.fly((h[0], h[1], alt), "home")
+        yield from self.land()
+
+    def land(self) -> Iterator:
+        tout = self.cfg.timeouts
+        yield from self.await_command(self.link.mode_tracker("LAND", tout.command_s,
+                                                             tout.command_retries), "landing")
+        self.streaming = False
+        self.log("landing")
+        end = self.now + 60.0
+        while self.now < end:
+            t = self.link.tel
+            if t.landed_state == ON_GROUND or not t.armed:
+                self.log("landed")
+                return
+            yield
+        raise self.fail("did not land within 60 s")
+
+
+def _gripper_name(state) -> str:
+    return {None: "nothing", 0: "open", 1: "closed on nothing", 2: "holding"}.get(state,
+                                                                               str(state))
+
+
+__all__ = ["UavRunner", "mav"]
