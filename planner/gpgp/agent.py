@@ -180,7 +180,7 @@ class PlanningAgent:
         key = (passes, tuple(map(tuple, self.allowed)))
         if key not in self._s_cache:
             self._s_cache[key] = market.auction(self.ev, self.params.tie_weight, passes,
-                                                self.allowed)
+                                                self.allowed, self.params.balance_weight)
         return self._s_cache[key]
 
     def _apply(self, messages: list[Message]) -> None:
@@ -230,7 +230,7 @@ class PlanningAgent:
     # ------------------------------------------------------------------ trade (mortar)
     def _start_trade(self) -> None:
         p = self.params
-        self.search = market.Search(self.ev, self.choice, p.tie_weight)
+        self.search = market.Search(self.ev, self.choice, p.tie_weight, p.balance_weight)
         self.best_choice = list(self.choice)
         self.best_key = self.search.current.key
         self.trade_round = 0

@@ -27,10 +27,14 @@ class Scored:
 class Search:
     """Incremental timing of one current allocation and of changes to it."""
 
-    def __init__(self, evaluator: Evaluator, choice: Sequence[int], tie_weight: float = 0.0):
+    def __init__(self, evaluator: Evaluator, choice: Sequence[int], tie_weight: float = 0.0,
+                 balance_weight: float = 0.0):
         self.ev = evaluator
         self.n = len(choice)
-        self.tie = tie_weight / (evaluator.n_agents * max(evaluator.problem.d_ref, 1e-9))
+        d_ref = max(evaluator.problem.d_ref, 1e-9)
+        self.tie = tie_weight / (evaluator.n_agents * d_ref)
+        self.balance = balance_weight / (d_ref * d_ref)
+        self.length = [[sum(d) for d in per] for per in evaluator.option_durations]
         span = 0
         for k, per_action in enumerate(evaluator.preds):
             for lst in per_action:
@@ -64,12 +68,32 @@ class Search:
         self.q = sum(ev.option_quality[k][o] for k, o in enumerate(self.choice))
         self.c = sum(ev.option_cost[k][o] for k, o in enumerate(self.choice))
         self.makespan = mk
-        self.current = self._scored(self.q, mk, self.c, sum(free))
+        self.busy = [0.0] * ev.n_agents
+        for k, o in enumerate(self.choice):
+            for a in ev.option_agents[k][o]:
+                self.busy[a] += self.length[k][o]
+        self.load_sq = sum(b * b for b in self.busy)
+        self.current = self._scored(self.q, mk, self.c, sum(free), self.load_sq)
 
-    def _scored(self, q: float, mk: float, c: float, free_sum: float) -> Scored:
+    def _scored(self, q: float, mk: float, c: float, free_sum: float, load_sq: float) -> Scored:
         ev = self.ev
         F = ev.constant + ev.wq * q - ev.wd * mk - ev.wc * c
-        return Scored(F, F - self.tie * free_sum)
+        return Scored(F, F - self.tie * free_sum - self.balance * load_sq)
+
+    def _load_sq(self, changes: dict[int, int]) -> float:
+        """Σ busy² of the agents after `changes` (the balance tie-breaker)."""
+        if not self.balance:
+            return 0.0
+        ev = self.ev
+        delta: dict[int, float] = {}
+        for k, o in changes.items():
+            old = self.choice[k]
+            for a in ev.option_agents[k][old]:
+                delta[a] = delta.get(a, 0.0) - self.length[k][old]
+            for a in ev.option_agents[k][o]:
+                delta[a] = delta.get(a, 0.0) + self.length[k][o]
+        busy = self.busy
+        return self.load_sq + sum((busy[a] + d) ** 2 - busy[a] ** 2 for a, d in delta.items())
 
     def _step(self, k: int, o: int, free: list[float], ends: list) -> tuple[float, float, float, float]:
         ev = self.ev
@@ -118,9 +142,9 @@ class Search:
                 if streak > span and k + 1 < self.n and tuple(free) == self.free_before[k + 1]:
                     self.steps += k + 1 - k0
                     mk = max(mk, self.suffix_max[k + 1])
-                    return self._scored(q, mk, c, sum(self.free_after))
+                    return self._scored(q, mk, c, sum(self.free_after), self._load_sq(changes))
         self.steps += self.n - k0
-        return self._scored(q, mk, c, sum(free))
+        return self._scored(q, mk, c, sum(free), self._load_sq(changes))
 
     def apply(self, changes: dict[int, int]) -> None:
         choice = list(self.choice)
@@ -165,7 +189,7 @@ def eft_market(ev: Evaluator, allowed: Allowed | None = None,
 
 
 def auction(ev: Evaluator, tie_weight: float = 0.0, improve_passes: int = 1,
-            allowed: Allowed | None = None) -> list[int]:
+            allowed: Allowed | None = None, balance_weight: float = 0.0) -> list[int]:
     """Mortar S: sequential auction in wall order, bid = marginal F of the brick given the
     bricks sold so far (α q/Q_max − β Δmakespan/D_ref − γ c/C_ref), ties to the earlier
     finish; then `improve_passes` sweeps of single-brick F-improving changes (among the
@@ -192,7 +216,7 @@ def auction(ev: Evaluator, tie_weight: float = 0.0, improve_passes: int = 1,
         e = s._step(k, o, free, ends)
         ends.append(e)
         mk = max(mk, e[3])
-    search = Search(ev, choice, tie_weight)
+    search = Search(ev, choice, tie_weight, balance_weight)
     for _ in range(improve_passes):
         if not sweep(search, allowed=allowed):
             break

@@ -28,6 +28,7 @@ class GpgpParams:
     trade_perturb_size: int = 3         # bricks changed by one perturbation
     trade_max_work: int = 1_000_000     # brick timings in the trade phase, all agents together
     tie_weight: float = 1e-6            # secondary score: mean agent finish, breaks F plateaus
+    balance_weight: float = 1e-6        # tertiary: Σ busy² (equal F: spread work over the team)
     eps: float = 1e-9                   # a gain smaller than this is no gain
 
     @classmethod

@@ -1,0 +1,142 @@
+"""Every gpgp plan passes the independent checker; runs are deterministic; failures are clear."""
+
+from __future__ import annotations
+
+import pytest
+
+from conftest import MISSIONS
+from planner.check import check_plan
+from planner.gpgp.agent import PlanningAgent
+from planner.gpgp.params import GpgpParams
+from planner.gpgp.scheduler import LocalTask, schedule
+from planner.gpgp.transport import InProcessTransport
+from planner.gpgp.view import subjective_view
+from planner.mission import load_mission
+from planner.problem import derive_problem
+from planner.solvers import SolveOptions, SolverError, plan_mission, solve
+from planner.timing import Evaluator
+
+SHIPPED = ("paper_mission1", "paper_mission2", "mbzirc2020")
+CRITERIA = ((0.5, 0.35, 0.15), (0.35, 0.15, 0.5), (1, 0, 0), (0, 1, 0), (0, 0, 1))
+
+
+def random_missions(count: int, seed: int = 7):
+    bench = pytest.importorskip("bench.missions")
+    return [bench.load(bench.generate(bench.MissionSpec(seed=seed * 100 + k)))
+            for k in range(count)]
+
+
+def plan_ok(mission, variant, **params):
+    plan, result = plan_mission(mission, "gpgp", SolveOptions(variant=variant, params=params))
+    assert check_plan(mission, plan) == []
+    assert plan.solver["name"] == "gpgp" and plan.solver["variant"] == variant
+    return plan, result
+
+
+@pytest.mark.parametrize("variant", ["mortar", "paper"])
+@pytest.mark.parametrize("name", SHIPPED)
+def test_shipped_missions(name, variant):
+    mission = load_mission(MISSIONS / f"{name}.yaml")
+    for crit in ((None, None, None),) + CRITERIA[:2] + CRITERIA[4:]:
+        plan, result = plan_ok(mission.with_criteria(*crit), variant)
+        assert result.info["commit_rounds"] >= 2
+        assert result.info["messages"] >= 3 * len(mission.agents)
+
+
+@pytest.mark.parametrize("variant", ["mortar", "paper"])
+def test_random_small_missions(variant):
+    for k, mission in enumerate(random_missions(6)):
+        plan_ok(mission.with_criteria(*CRITERIA[k % len(CRITERIA)]), variant)
+
+
+def test_deterministic_for_a_seed(mission1):
+    p = derive_problem(mission1.with_criteria(0.35, 0.15, 0.5))
+    runs = [solve(p, "gpgp", SolveOptions(seed=3, trace=True)) for _ in range(2)]
+    assert runs[0].schedule == runs[1].schedule
+    assert runs[0].trace == runs[1].trace
+    assert runs[0].info == runs[1].info
+
+
+def test_seed_changes_only_the_perturbations(mission1):
+    p = derive_problem(mission1)
+    ev = Evaluator(p)
+    scores = set()
+    for seed in range(3):
+        r = solve(p, "gpgp", SolveOptions(seed=seed))
+        scores.add(round(ev.score([r.schedule[b.id].option for b in p.bricks]), 9))
+    assert len(scores) == 1          # the optimum is found from every seed on this mission
+
+
+@pytest.mark.parametrize("rounds", [0, 1])
+def test_non_convergence_is_a_clear_error(mission1, rounds):
+    p = derive_problem(mission1)
+    with pytest.raises(SolverError, match=r"did not converge within \d+ round"):
+        solve(p, "gpgp", SolveOptions(params={"max_rounds": rounds}))
+
+
+def test_enough_rounds_converge(mission1):
+    p = derive_problem(mission1)
+    needed = solve(p, "gpgp", SolveOptions()).info["commit_rounds"]
+    solve(p, "gpgp", SolveOptions(params={"max_rounds": needed}))
+    with pytest.raises(SolverError, match="did not converge"):
+        solve(p, "gpgp", SolveOptions(params={"max_rounds": needed - 1}))
+
+
+def test_bad_settings_are_refused(mission1):
+    p = derive_problem(mission1)
+    with pytest.raises(SolverError, match="unknown gpgp parameter.*no_such_knob"):
+        solve(p, "gpgp", SolveOptions(params={"no_such_knob": 1}))
+    with pytest.raises(SolverError, match="unknown variant"):
+        solve(p, "gpgp", SolveOptions(variant="fast"))
+    with pytest.raises(SolverError, match="r2_mode"):
+        solve(p, "gpgp", SolveOptions(params={"r2_mode": "sometimes"}))
+
+
+def test_a_silent_agent_is_reported_not_waited_for(mission1):
+    """With one team member missing, the others stop at discovery and say whom they wait for."""
+    p = derive_problem(mission1)
+    t = InProcessTransport()
+    agents = [PlanningAgent(subjective_view(p, a), t, GpgpParams()) for a in ("uav1", "uav2")]
+    for a in agents:
+        a.start()
+    t.run()
+    assert [a.phase for a in agents] == ["discovery", "discovery"]
+    assert "ugv1" in agents[0].waiting_for()
+
+
+def test_each_agent_sees_only_its_part(mission1):
+    p = derive_problem(mission1)
+    ugv = subjective_view(p, "ugv1")
+    colours = {t.colour for t in ugv.tasks}
+    assert colours == {"red", "green"}                     # no blue, no orange for the UGV
+    for agent in ("uav1", "uav2", "ugv1"):
+        for t in subjective_view(p, agent).tasks:
+            assert t.options and all(agent in o.agents for o in t.options)
+
+
+def test_variants_and_options_are_reported(mission1):
+    _, mortar = plan_ok(mission1, "mortar")
+    _, paper = plan_ok(mission1, "paper")
+    assert "trade" in mortar.info["protocol"] and mortar.info["r2"] == "binary"
+    assert "trade" not in paper.info["protocol"] and paper.info["r2"] == "endtime"
+    assert paper.info["trade_rounds"] == 0
+    _, tuned = plan_ok(mission1, "mortar", trade=False, delta=0.9)
+    assert tuned.info["trade_rounds"] == 0 and tuned.info["delta"] == 0.9
+    assert tuned.info["params"] == {"trade": False, "delta": 0.9}
+
+
+def test_local_scheduler_honours_commitments_slot_and_joint_start():
+    d = (10.0, 5.0, 10.0, 5.0)
+    tasks = [LocalTask("A", ("uav1",), d, ((), (), (), ())),
+             LocalTask("J", ("uav1", "uav2"), d, ((("X", 1, 0.0),), (), (), ())),
+             LocalTask("C", ("uav1",), d, ((), (), (), (("A", 3, 2.0),)))]
+    s = schedule(tasks, known={}, partner_ready={})
+    assert s.starts["A"] == (0.0, 10.0, 15.0, 25.0)
+    assert s.starts["J"][0] == 30.0                        # carry slot: after PD(A)
+    assert s.ready == {"J": 30.0}
+    s = schedule(tasks, known={("X", 1): 42.0}, partner_ready={"J": 50.0})
+    assert s.starts["J"][0] == 50.0                        # common start with the partner
+    s = schedule(tasks, known={("X", 1): 70.0}, partner_ready={"J": 50.0})
+    assert s.starts["J"] == (70.0, 80.0, 85.0, 95.0)       # PU(X) of another agent enables GP(J)
+    assert s.ends["C"][3] == pytest.approx(s.starts["C"][3] + 5.0)
+    assert s.starts["C"][0] == s.ends["J"][3]
