@@ -42,14 +42,14 @@ def build_runners(plan: Plan, configs: dict[str, AgentConfig], links: dict[str, 
 class Executive:
     def __init__(self, plan: Plan, configs: dict[str, AgentConfig], links: dict[str, Link],
                  clock: Clock, log: ExecLog, brick_heights: dict[str, float] | None = None,
-                 say: Callable[[str], None] = lambda s: None):
+                 say: Callable[[str], None] = lambda s: None, runner_factory=None):
         self.plan = plan
         self.clock = clock
         self.links = links
         self.log = log
         self.say = say
         self.ctx = Context(Board(), log, configs, dict(brick_heights or {}))
-        self.runners = build_runners(plan, configs, links, self.ctx)
+        self.runners = (runner_factory or build_runners)(plan, configs, links, self.ctx)
         self.stop_requested = ""
 
     def run(self) -> Outcome:
