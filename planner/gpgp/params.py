@@ -24,9 +24,9 @@ class GpgpParams:
     trade_max_rounds: int = 400         # rounds of proposals (bounded)
     trade_proposals: int = 3            # best moves each agent proposes per round
     trade_swap_window: int = 4          # swap partners within this distance in wall order
-    trade_restarts: int = 6             # seeded perturbations when stuck
+    trade_restarts: int = 4             # seeded perturbations when stuck
     trade_perturb_size: int = 3         # bricks changed by one perturbation
-    trade_max_work: int = 1_000_000     # brick timings in the trade phase, all agents together
+    trade_max_work: int = 400_000       # brick timings in the trade phase, all agents together
     tie_weight: float = 1e-6            # secondary score: mean agent finish, breaks F plateaus
     balance_weight: float = 1e-6        # tertiary: Σ busy² (equal F: spread work over the team)
     eps: float = 1e-9                   # a gain smaller than this is no gain
