@@ -15,6 +15,7 @@ DEFAULT_RATES: dict[int, tuple[str, float]] = {
     33: ("GLOBAL_POSITION_INT", 10.0),
     42: ("MISSION_CURRENT", 1.0),
     147: ("BATTERY_STATUS", 0.5),
+    242: ("HOME_POSITION", 0.5),
     245: ("EXTENDED_SYS_STATE", 2.0),
     252: ("NAMED_VALUE_INT", 2.0),   # the "gripper" state
 }

@@ -138,7 +138,8 @@ def test_gripper_failure(mission1):
         with c:
             since = c.mark()
             assert c.result(211, 1, 1) == 0
-            g = c.wait("NAMED_VALUE_INT", lambda m: m.name == "gripper", since=since)
+            g = c.wait("NAMED_VALUE_INT", lambda m: m.name == "gripper" and m.value != 0,
+                       since=since)
             assert g.value == 1                          # closed on nothing
 
 

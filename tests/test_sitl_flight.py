@@ -86,7 +86,8 @@ def test_uav_places_a_brick_over_mavlink(sim, mission1):
             assert wait_close(sim, "uav1", grab_at)
             since = c.mark()
             assert c.result(211, 1, 1) == 0       # DO_GRIPPER grab
-            g = c.wait("NAMED_VALUE_INT", lambda m: m.name == "gripper", since=since, timeout=3)
+            g = c.wait("NAMED_VALUE_INT", lambda m: m.name == "gripper" and m.value != 0,
+                       since=since, timeout=3)
             assert g.value == 2
             assert brick.state == "carried"
             above_slot = (slot.centre[0], slot.centre[1], 3.0)

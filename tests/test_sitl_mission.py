@@ -125,7 +125,9 @@ def test_fly_a_gripper_mission(sim, mission1):
         sim.wait_until(0.5)
         assert c.result(400, 1, retries=2) == 0
         assert c.set_mode_px4(4, 4) == 0              # MISSION
-        assert c.wait("HEARTBEAT", lambda m: not m.base_mode & 128, since=since, timeout=30)
+        armed = c.wait("HEARTBEAT", lambda m: m.base_mode & 128, since=since, timeout=3)
+        assert c.wait("HEARTBEAT", lambda m: not m.base_mode & 128, since=c._index_after(armed),
+                      timeout=30)
         reached = [m.seq for m in c.all("MISSION_ITEM_REACHED", since)]
         assert reached == list(range(len(items)))
         grips = [m.value for m in c.all("NAMED_VALUE_INT", since) if m.name == "gripper"]
