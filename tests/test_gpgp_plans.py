@@ -140,3 +140,23 @@ def test_local_scheduler_honours_commitments_slot_and_joint_start():
     assert s.starts["J"] == (70.0, 80.0, 85.0, 95.0)       # PU(X) of another agent enables GP(J)
     assert s.ends["C"][3] == pytest.approx(s.starts["C"][3] + 5.0)
     assert s.starts["C"][0] == s.ends["J"][3]
+
+
+def test_a_team_of_one_plans_alone(mission1):
+    """No partner to wait for: every barrier is the agent's own message (no deep recursion)."""
+    import dataclasses
+
+    p = derive_problem(mission1)
+    keep = [b for b in p.bricks if any(o.agents == ("uav1",) for o in b.options)]
+    ids = {b.id for b in keep}
+    bricks = tuple(dataclasses.replace(b, options=tuple(o for o in b.options
+                                                        if o.agents == ("uav1",)))
+                   for b in keep)
+    solo = dataclasses.replace(
+        p, agents=tuple(a for a in p.agents if a.id == "uav1"), bricks=bricks,
+        precedences=tuple(x for x in p.precedences if x.frm[0] in ids and x.to[0] in ids),
+        carry_capacity={"uav1": 1})
+    r = solve(solo, "gpgp", SolveOptions(params={"trade_restarts": 2000,
+                                                 "trade_max_rounds": 2000}))
+    assert set(r.schedule) == ids
+    assert r.info["trade_rounds"] > 1000          # far deeper than the recursion limit allows

@@ -87,15 +87,16 @@ class PlanningAgent:
     def start(self) -> None:
         self.phase = "discovery"
         self._broadcast(Hello(self.id, self.view.agent_type, self.view.carry_capacity))
+        self._advance()
 
     def handle(self, message: Message) -> None:
         self.inbox[_key(message)][message.sender] = message
         self._advance()
 
     def _broadcast(self, message: Message) -> None:
+        """Send to the team and file my own copy (the `_advance` loop then moves on)."""
         self.inbox[_key(message)][self.id] = message
         self.transport.broadcast(message)
-        self._advance()
 
     def _heard_all(self, key: tuple) -> bool:
         return len(self.inbox.get(key, ())) == len(self.team)
@@ -320,7 +321,9 @@ class PlanningAgent:
 
     def _limit(self) -> int:
         p = self.params
-        return len(self.shared.bricks) + 10 if p.max_rounds is None else int(p.max_rounds)
+        if p.max_rounds is None:
+            return len(self.shared.bricks) + p.rounds_margin
+        return int(p.max_rounds)
 
     def _commit_round(self) -> None:
         self.commit_round += 1

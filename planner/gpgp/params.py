@@ -9,7 +9,8 @@ from typing import Any
 @dataclass(frozen=True)
 class GpgpParams:
     # protocol
-    max_rounds: int | None = None       # commitment rounds; None: automatic, bricks + 10
+    max_rounds: int | None = None       # commitment rounds; None: bricks + rounds_margin
+    rounds_margin: int = 10             # automatic max_rounds beyond one round per brick
     max_steps: int = 5_000_000          # transport deliveries before giving up (safety net)
     wire: bool = False                  # pass every message through JSON (as a network would)
     # simple redundancy
