@@ -293,6 +293,7 @@ class Vehicle:
             return DENIED
         self.armed = False
         self.airborne = False
+        self.takeoff_goal = None
         self.status_text(reason)
         self.send_now(0)
         return ACCEPTED
@@ -388,7 +389,8 @@ class Vehicle:
             reach = self.config.arm.reach_height if (self.kind == "ugv" and self.config.arm) else None
             self.world.grab(self.id, self.grip_point(), self.yaw, t, reach_height=reach)
         else:
-            for agent in self.world.release(self.id, t):
+            reach = self.config.arm.reach_height if (self.kind == "ugv" and self.config.arm) else None
+            for agent in self.world.release(self.id, t, reach_height=reach):
                 self.world_changed(agent)
         self.gripper_changed()
 

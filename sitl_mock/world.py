@@ -174,8 +174,11 @@ class World:
         self.events.append((t, "grab", f"{agent} grips {b.id}"))
         return g.state
 
-    def release(self, agent: str, t: float) -> set[str]:
-        """Open `agent`'s gripper; returns the agents whose gripper state changed."""
+    def release(self, agent: str, t: float, reach_height: float | None = None) -> set[str]:
+        """Open `agent`'s gripper; returns the agents whose gripper state changed.
+
+        reach_height (a UGV arm): a brick that would come to rest with its top above it
+        cannot be put there by the arm; it is dropped instead."""
         g = self.gripper(agent)
         changed = {agent} if g.state != OPEN else set()
         brick = self.bricks.get(g.brick) if g.brick else None
@@ -193,6 +196,11 @@ class World:
                 changed.add(other)
         brick.holders.clear()
         self._rest(brick)
+        if reach_height is not None and brick.top > reach_height + 1e-6:
+            brick.state, brick.placed_at = "dropped", t
+            self.events.append((t, "drop", f"{brick.id} dropped: {agent}'s arm cannot reach "
+                                f"{brick.top:.2f} m (reach {reach_height:.2f} m)"))
+            return changed
         brick.state, brick.placed_at, brick.placed_by = "placed", t, tuple(holders)
         self.events.append((t, "release", f"{'+'.join(holders)} place {brick.id} at "
                             f"({brick.centre[0]:.2f}, {brick.centre[1]:.2f}, {brick.centre[2]:.2f})"))

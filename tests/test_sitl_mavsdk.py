@@ -231,3 +231,58 @@ def test_mavsdk_flies_four_vehicles_at_once(mission2):
     assert report.min_separation_m is not None and report.min_separation_m > 1.0, \
         report.pair_min_separation
     assert not report.dropped
+
+
+def test_mavsdk_ardupilot_flavour(mission1):
+    """MAVSDK changes its whole behaviour for ArduPilot (GUIDED + NAV_TAKEOFF, C-cast params):
+    a copter takes off and flies offboard, the rover drives on body velocity in GUIDED."""
+    ports = {a.id: PORT_BASE + 10 + k for k, a in enumerate(mission1.agents)}
+    sim = Simulation.from_mission(mission1, speedup=10.0, flavour="ardupilot", ports=ports,
+                                  faults=Faults(arm_ready_after_s=1.0))
+
+    async def copter(p: Plugins, v) -> None:
+        assert await first(p.tel.subscribe_flight_mode()) == FlightMode.STABILIZED
+        assert await p.param.get_param_int("SYSID_THISMAV") == v.system_id
+        await arm(p)
+        await p.action.set_takeoff_altitude(3.0)
+        await p.action.takeoff()
+        await first(p.tel.subscribe_position(), lambda q: q.relative_altitude_m > 2.8, timeout=20)
+        assert v.mode_name == "GUIDED"
+        await p.offboard.set_position_ned(PositionNedYaw(2.0, 1.0, -3.0, 0.0))
+        await p.offboard.start()
+        await wait_for(lambda: asyncio.sleep(0, v.local.ned(v.position)),
+                       lambda ned: math.dist(ned, (2.0, 1.0, -3.0)) < 0.05)
+        await p.offboard.stop()
+        await p.action.land()
+        await first(p.tel.subscribe_armed(), lambda a: not a, timeout=30)
+        assert v.landed
+
+    async def rover(p: Plugins, v) -> None:
+        await arm(p)
+        start = v.position
+        await p.offboard.set_velocity_body(VelocityBodyYawspeed(0.8, 0.0, 0.0, 0.0))
+        await p.offboard.start()
+        await wait_for(lambda: asyncio.sleep(0, v.position), lambda q: math.dist(q, start) > 2.0,
+                       timeout=20)
+        assert v.mode_name == "GUIDED"
+        await p.offboard.stop()
+        await p.action.disarm()
+
+    async def main():
+        config = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
+        async with Mavsdk(config) as sdk:
+            for port in ports.values():
+                await sdk.add_any_connection(f"udpout://127.0.0.1:{port}")
+            systems = {}
+            t0 = time.monotonic()
+            while len(systems) < len(ports) and time.monotonic() - t0 < 10:
+                for s in await sdk.get_systems():
+                    if await s.has_autopilot():
+                        systems[await s.get_system_id()] = s
+                await asyncio.sleep(0.05)
+            u, g = sim.vehicle("uav1"), sim.vehicle("ugv1")
+            await asyncio.gather(copter(Plugins(systems[u.system_id]), u),
+                                 rover(Plugins(systems[g.system_id]), g))
+
+    with sim:
+        asyncio.run(main())

@@ -202,3 +202,13 @@ def test_separation_tracking(world):
     assert r.min_separation_m == pytest.approx(2.0)
     assert r.pair_min_separation["a-b"] == pytest.approx(2.0)
     assert r.pair_min_separation["a-c"] == pytest.approx(10.0)
+
+
+def test_ugv_arm_cannot_place_above_its_reach(world):
+    low, high = world.bricks["red#0"], world.bricks["red#1"]
+    for b in (low, high):
+        world.grab("ugv1", (b.centre[0], b.centre[1], 0.0), 0.0, 0.0, reach_height=0.3)
+        world.update(1.0, {"ugv1": ((2.0, 2.0, 0.0), 0.0)}, {"ugv1": True})
+        world.release("ugv1", 2.0, reach_height=0.3)
+    assert low.state == "placed" and low.top == pytest.approx(0.2)
+    assert high.state == "dropped"                  # would rest at 0.4 m > 0.3 m reach
