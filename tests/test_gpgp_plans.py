@@ -20,9 +20,10 @@ SHIPPED = ("paper_mission1", "paper_mission2", "mbzirc2020")
 CRITERIA = ((0.5, 0.35, 0.15), (0.35, 0.15, 0.5), (1, 0, 0), (0, 1, 0), (0, 0, 1))
 
 
-def random_missions(count: int, seed: int = 7):
+def random_missions(count: int, seed: int = 7, **spec):
+    """Seeded random missions (paper_mission1 size unless `spec` says otherwise)."""
     bench = pytest.importorskip("bench.missions")
-    return [bench.load(bench.generate(bench.MissionSpec(seed=seed * 100 + k)))
+    return [bench.load(bench.generate(bench.MissionSpec(seed=seed * 100 + k, **spec)))
             for k in range(count)]
 
 
@@ -47,6 +48,15 @@ def test_shipped_missions(name, variant):
 def test_random_small_missions(variant):
     for k, mission in enumerate(random_missions(6)):
         plan_ok(mission.with_criteria(*CRITERIA[k % len(CRITERIA)]), variant)
+
+
+@pytest.mark.parametrize("variant", ["mortar", "paper"])
+def test_random_missions_with_other_teams(variant):
+    teams = random_missions(2, seed=8, bricks=16, uavs=3, ugvs=2) + \
+        random_missions(2, seed=9, bricks=12, uavs=4, ugvs=0)
+    for k, mission in enumerate(teams):
+        plan, _ = plan_ok(mission.with_criteria(*CRITERIA[k % len(CRITERIA)]), variant)
+        assert set(plan.agents) == {a.id for a in mission.agents}
 
 
 def test_deterministic_for_a_seed(mission1):
