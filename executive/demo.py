@@ -31,14 +31,18 @@ def plan_for(mission, solver: str, say: Callable[[str], None]):
 def fly_in_mock(mission, plan, out_dir: Path | None, speedup: float = 5.0,
                 flavour: str | None = None, faults=None, progress: bool = True,
                 say: Callable[[str], None] = print, configs: dict | None = None,
-                mock_configs: dict | None = None) -> RunResult:
-    """Fly `plan` in a fresh in-process Simulation of `mission`; returns the run result."""
+                ports: dict[str, int] | None = None) -> RunResult:
+    """Fly `plan` in a fresh in-process Simulation of `mission`; returns the run result.
+
+    configs: the executive's agent configs (default: the mission's); ports: move simulated
+    vehicles to other ports (to test a vehicle that never answers)."""
     from sitl_mock import Simulation
 
     configs = dict(configs or {a.id: a for a in mission.agents})
     if flavour:
         configs = {k: replace(c, autopilot=flavour) for k, c in configs.items()}
-    sim = Simulation.from_mission(mission, speedup=speedup, flavour=flavour, faults=faults)
+    sim = Simulation.from_mission(mission, speedup=speedup, flavour=flavour, faults=faults,
+                                  ports=ports)
     with sim:
         def report() -> dict:
             return sim.world_report().to_dict()

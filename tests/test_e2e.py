@@ -1,0 +1,148 @@
+"""End to end: paper_mission1 planned, then flown by the executive in the SITL mock (PX4 and
+ArduPilot flavours) — and the failure paths: a vehicle that never answers, arming refused,
+a gripper that closes on nothing, a vehicle dying mid-run."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+from pathlib import Path
+
+import pytest
+
+from executive.demo import fly_in_mock
+from planner.agent_config import Timeouts
+from sitl_mock import Faults
+
+SPEEDUP = 10.0
+AGENTS = Path(__file__).resolve().parent.parent / "configs" / "agents"
+
+
+@pytest.fixture(scope="module")
+def mission():
+    from mortar.paths import DEFAULT_MISSION
+    from planner.mission import load_mission
+    return load_mission(DEFAULT_MISSION)
+
+
+@pytest.fixture(scope="module")
+def plan(mission):
+    from planner.solvers import plan_mission
+    try:
+        return plan_mission(mission, "gpgp")[0]
+    except ImportError:                          # the gpgp engine not installed yet
+        return plan_mission(mission, "exact")[0]
+
+
+def quiet(_text: str) -> None:
+    pass
+
+
+def check_wall(result, plan):
+    assert result.ok, result.summary and result.summary.failure
+    wall = result.summary.wall
+    assert wall["ok"]
+    assert not wall["missing"] and not wall["dropped"] and not wall["extra"]
+    assert len(wall["slots"]) == len(plan.bricks)
+    for slot in wall["slots"]:
+        assert slot["placed"] and slot["error_m"] <= 0.05, slot
+        assert slot["support_order_ok"], slot
+    # joint partners fly 1.2 m apart; nobody else comes closer than 1 m
+    assert min(wall["pair_min_separation"].values()) >= 1.0
+    s = result.summary
+    assert s.bricks_placed_count == len(plan.bricks)
+    assert 0.9 <= s.ratio <= 1.1, f"executed/planned makespan {s.ratio:.3f}"
+
+
+def test_mortar_demo_builds_paper_mission1_in_px4_flavour(tmp_path, capsys):
+    from mortar.cli import main
+
+    out = tmp_path / "demo"
+    code = main(["demo", "-o", str(out), "--speedup", str(SPEEDUP), "--flavour", "px4",
+                 "--quiet"])
+    text = capsys.readouterr().out
+    assert code == 0, text
+    assert "demo OK: the wall is right" in text and "bricks placed: 11/11" in text
+    for name in ("plan.json", "execution.jsonl", "summary.json", "world.json",
+                 "gantt-plan.png", "gantt-executed.png"):
+        assert (out / name).stat().st_size > 0, name
+    summary = json.loads((out / "summary.json").read_text())
+    wall = summary["wall"]
+    assert summary["ok"] and wall["ok"] and not wall["missing"] and not wall["dropped"]
+    assert all(s["error_m"] <= 0.05 and s["support_order_ok"] for s in wall["slots"])
+    assert min(wall["pair_min_separation"].values()) >= 1.0
+    assert 0.9 <= summary["executed_makespan_ratio"] <= 1.1
+
+
+def test_paper_mission1_is_built_in_ardupilot_flavour(mission, plan, tmp_path):
+    result = fly_in_mock(mission, plan, tmp_path, SPEEDUP, "ardupilot", progress=False,
+                         say=quiet)
+    check_wall(result, plan)
+    assert (tmp_path / "execution.jsonl").stat().st_size > 0
+    assert (tmp_path / "gantt-executed.png").exists()
+
+
+def test_mortar_run_refuses_when_no_vehicle_answers(tmp_path, capsys, plan):
+    from mortar.cli import main
+    from planner.plan import write_plan
+
+    agents = tmp_path / "agents"
+    agents.mkdir()
+    for src in sorted(AGENTS.glob("*.yaml")):
+        text = src.read_text().replace("127.0.0.1:1454", "127.0.0.1:1") \
+            .replace("  connect_s: 10.0", "  connect_s: 0.5")
+        if "timeouts:" not in text:
+            text += "timeouts:\n  connect_s: 0.5\n"
+        (agents / src.name).write_text(text)
+    write_plan(plan, tmp_path / "plan.json")
+    code = main(["run", str(tmp_path / "plan.json"), "--agents", str(agents), "-o",
+                 str(tmp_path / "out"), "--quiet"])
+    captured = capsys.readouterr()
+    assert code == 2
+    assert "not started" in captured.err
+    assert "uav1: heartbeat — no heartbeat from system 1 at udpout://127.0.0.1:11" in captured.err
+
+
+def test_a_vehicle_that_never_answers_is_refused_by_name(mission, plan):
+    configs = {a.id: replace(a, timeouts=replace(a.timeouts, connect_s=3.0))
+               for a in mission.agents}
+    result = fly_in_mock(mission, plan, None, SPEEDUP, progress=False, say=quiet,
+                         configs=configs, ports={"uav2": 0})
+    assert not result.ok and result.outcome is None
+    assert "uav2: heartbeat — no heartbeat from system 2" in result.refused
+    assert "uav1" not in result.refused
+
+
+def test_arming_refused_is_a_clear_failure(mission, plan):
+    # a critically low battery: the preflight minimum is lowered so that arming itself refuses
+    configs = {a.id: replace(a, battery_min_pct=0.0, timeouts=replace(a.timeouts, arm_s=3.0))
+               for a in mission.agents}
+    result = fly_in_mock(mission, plan, None, SPEEDUP, faults=Faults(low_battery={"uav1": 5.0}),
+                         progress=False, say=quiet, configs=configs)
+    assert not result.ok
+    failure = result.outcome.failure
+    assert failure.startswith("uav1/GP/") and "arming refused" in failure
+    assert "battery" in failure
+
+
+def test_a_gripper_that_closes_on_nothing_fails_the_pickup(mission, plan):
+    result = fly_in_mock(mission, plan, None, SPEEDUP, faults=Faults(gripper_failure_p=1.0),
+                         progress=False, say=quiet)
+    assert not result.ok
+    failure = result.outcome.failure
+    assert "/PU/" in failure and "grasp not confirmed: gripper reports closed on nothing" in failure
+    assert all("landed" in line or "already on the ground" in line or line.startswith("ugv")
+               for line in result.outcome.safe_state), result.outcome.safe_state
+
+
+def test_a_vehicle_dying_mid_run_stops_everything_safely(mission, plan):
+    result = fly_in_mock(mission, plan, None, SPEEDUP, faults=Faults(die={"uav2": 30.0}),
+                         progress=False, say=quiet)
+    assert not result.ok
+    out = result.outcome
+    assert out.failed_agent == "uav2" and "link lost (no heartbeat for" in out.failure
+    lines = {line.split(":")[0]: line for line in out.safe_state}
+    assert "landed" in lines["uav1"]
+    assert "link lost" in lines["uav2"]
+    assert result.summary.bricks_placed_count < len(plan.bricks)
+    assert not result.summary.wall["ok"]
