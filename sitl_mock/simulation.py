@@ -57,6 +57,9 @@ class Simulation:
         self._stop = threading.Event()
         self._t = 0.0
         self.error: BaseException | None = None
+        self.busy_s = 0.0          # wall seconds spent working (not waiting in select)
+        self.steps = 0
+        self._started_wall: float | None = None
         ports = ports or {}
         try:
             for cfg in mission.agents:
@@ -155,11 +158,14 @@ class Simulation:
 
     def _run(self) -> None:
         try:
+            self._started_wall = time.monotonic()
             while not self._stop.is_set():
+                t0 = time.monotonic()
                 with self.lock:
                     self._iterate()
                     wake = min((v.streams.next_due() for v in self.vehicles.values()),
                                default=math.inf)
+                self.busy_s += time.monotonic() - t0
                 timeout = max(0.0, min(0.002, wake - time.monotonic()))
                 try:
                     select.select(list(self.endpoints.values()), [], [], timeout)
@@ -201,6 +207,17 @@ class Simulation:
             self._gripper_changed(agent)
         self.world.track_separation({v.id: v.position for v in self.vehicles.values()})
         self._t = t
+        self.steps += 1
+
+    def stats(self) -> dict:
+        """Load of the simulation thread: busy fraction and the real-time factor it could reach."""
+        wall = 0.0 if self._started_wall is None else time.monotonic() - self._started_wall
+        busy = self.busy_s / wall if wall > 0 else 0.0
+        return {"wall_s": round(wall, 3), "sim_s": round(self._t, 3), "speedup": self.clock.speedup,
+                "steps": self.steps, "dt": self.dt, "busy_fraction": round(busy, 4),
+                "rtf_capacity": round(self.clock.speedup / busy, 1) if busy > 0 else None,
+                "datagrams_sent": sum(ep.sent for ep in self.endpoints.values()),
+                "datagrams_received": sum(ep.received for ep in self.endpoints.values())}
 
 
 def ep_has_peers(ep: Endpoint) -> bool:
