@@ -170,3 +170,13 @@ def test_a_team_of_one_plans_alone(mission1):
                                                  "trade_max_rounds": 2000}))
     assert set(r.schedule) == ids
     assert r.info["trade_rounds"] > 1000          # far deeper than the recursion limit allows
+
+
+def test_a_stranger_is_refused(mission1):
+    from planner.gpgp.agent import ProtocolError
+    from planner.gpgp.messages import Hello
+
+    p = derive_problem(mission1)
+    agent = PlanningAgent(subjective_view(p, "uav1"), InProcessTransport(), GpgpParams())
+    with pytest.raises(ProtocolError, match="not in the team"):
+        agent.handle(Hello("intruder", "uav", 1))

@@ -90,6 +90,9 @@ class PlanningAgent:
         self._advance()
 
     def handle(self, message: Message) -> None:
+        if message.sender not in self.team:
+            raise ProtocolError(f"{self.id} got {type(message).__name__} from {message.sender}, "
+                                f"who is not in the team ({', '.join(self.team)})")
         self.inbox[_key(message)][message.sender] = message
         self._advance()
 
@@ -99,7 +102,8 @@ class PlanningAgent:
         self.transport.broadcast(message)
 
     def _heard_all(self, key: tuple) -> bool:
-        return len(self.inbox.get(key, ())) == len(self.team)
+        got = self.inbox.get(key, {})
+        return all(a in got for a in self.team)
 
     def _take(self, key: tuple) -> list[Message]:
         """The messages of one barrier, in team order (then forgotten)."""
