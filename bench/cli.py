@@ -42,7 +42,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="brick counts (default 10,20,50,100,200)")
     s.add_argument("--agents", default="3,4,6,10", metavar="LIST",
                    help="team sizes from 3,4,6,10 (default all)")
-    s.add_argument("--solvers", metavar="LIST", help="subset of gpgp,gpgp-paper,auction,exact")
+    s.add_argument("--solvers", metavar="LIST", help="subset of gpgp,gpgp-paper,auction,exact,cpsat-cold "
+                        "(default: all but cpsat-cold, i.e. CP-SAT without warm start)")
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--criteria", default="0.5,0.35,0.15", metavar="A,B,G[;A,B,G]",
                    help="criteria, several separated by ';' (default 0.5,0.35,0.15)")

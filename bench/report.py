@@ -32,6 +32,7 @@ class SolverSpec:
     label: str
     engine: str
     variant: str = "mortar"
+    params: tuple[tuple[str, object], ...] = ()   # engine parameters (SolveOptions.params)
 
 
 def gpgp_available() -> bool:

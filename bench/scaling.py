@@ -25,7 +25,9 @@ from bench.report import (RESULTS, SolverSpec, gpgp_available, machine, num, pct
 SIZES = (10, 20, 50, 100, 200)
 AGENTS = (3, 4, 6, 10)
 SOLVERS = (SolverSpec("gpgp", "gpgp", "mortar"), SolverSpec("gpgp-paper", "gpgp", "paper"),
-           SolverSpec("auction", "auction", "mortar"), SolverSpec("exact", "exact"))
+           SolverSpec("auction", "auction", "mortar"), SolverSpec("exact", "exact"),
+           SolverSpec("cpsat-cold", "exact", params=(("hint", False),)))
+DEFAULT_SOLVERS = ("gpgp", "gpgp-paper", "auction", "exact")
 DEFAULT_CSV = RESULTS / "scaling.csv"
 DEFAULT_PLOT = Path(__file__).resolve().parent.parent / "docs" / "scaling.png"
 SECTION = "scaling"
@@ -82,7 +84,8 @@ def measure(bricks: int, agents: int, seed: int, criteria: tuple[float, float, f
     mission = gen.load(gen.generate(spec)).with_criteria(*criteria)
     problem = derive_problem(mission)
     options = SolveOptions(variant=solver.variant, seed=0,
-                           time_limit_s=time_limit if solver.engine == "exact" else None)
+                           time_limit_s=time_limit if solver.engine == "exact" else None,
+                           params=dict(solver.params))
     base = dict(bricks=bricks, agents=agents, uavs=spec.uavs, ugvs=spec.ugvs, seed=seed,
                 alpha=criteria[0], beta=criteria[1], gamma=criteria[2], solver=solver.label,
                 engine=solver.engine, variant=solver.variant)
@@ -217,7 +220,8 @@ def plot(rows: list[Measurement], path: str | Path) -> Path:
     path = Path(path)
     crits = sorted({(r.alpha, r.beta, r.gamma) for r in rows})
     fig, axes = plt.subplots(1, len(crits), figsize=(7.5 * len(crits), 5), squeeze=False)
-    styles = {"gpgp": "o-", "gpgp-paper": "s--", "auction": "^-.", "exact": "D:"}
+    styles = {"gpgp": "o-", "gpgp-paper": "s--", "auction": "^-.", "exact": "D:",
+              "cpsat-cold": "x:"}
     colours = {3: "tab:blue", 4: "tab:orange", 6: "tab:green", 10: "tab:red"}
     for ax, crit in zip(axes[0], crits):
         rs = [r for r in rows if (r.alpha, r.beta, r.gamma) == crit and not r.error]
@@ -260,7 +264,8 @@ def markdown(rows: list[Measurement], command: str, exact_limit: float, elapsed_
              "RSS of the fresh solving process (imports included, CP-SAT's native memory "
              "included) and, for the Python solvers, tracemalloc's peak of Python "
              "allocations during the solve. Exact = CP-SAT warm-started with the auction's "
-             "plan improved by one-brick local search; its bound gives the proven gap."]
+             "plan improved by one-brick local search; its bound gives the proven gap. "
+             "cpsat-cold (when run) = the same model without that warm start."]
     if plot_path:
         lines += ["", f"![planning time against size]({Path(plot_path).name})"]
     for crit in crits:
@@ -277,7 +282,7 @@ def markdown(rows: list[Measurement], command: str, exact_limit: float, elapsed_
                     continue
                 times = [_t(cell.get(lb)) for lb in labels]
                 fs = [_f(cell.get(lb)) for lb in labels]
-                ex = cell.get("exact")
+                ex = cell.get("exact") or cell.get("cpsat-cold")
                 status = "–"
                 if ex and not ex.error:
                     status = ("OPTIMAL" if ex.proven_optimal
@@ -309,27 +314,33 @@ def markdown(rows: list[Measurement], command: str, exact_limit: float, elapsed_
 
 def target_lines(rs: list[Measurement]) -> list[str]:
     """Issue 4's scale target: gpgp under 10 s and at least CP-SAT's best plan (same limit)."""
+    cold = any(r.solver == "cpsat-cold" for r in rs)
     out = [f"Scale target (gpgp at {'/'.join(map(str, TARGET_SIZES))} bricks with "
            f"{'/'.join(map(str, TARGET_AGENTS))} agents: under {TARGET_TIME_S:g} s and F at "
            "least that of the best plan CP-SAT finds within its limit):", "",
            "| bricks | agents | gpgp time | gpgp F | CP-SAT best F | CP-SAT bound | "
-           "time < 10 s | F ≥ CP-SAT |", "|---|---|---|---|---|---|---|---|"]
+           + ("CP-SAT cold F | " if cold else "") + "time < 10 s | F ≥ CP-SAT |",
+           "|---|---|---|---|---|---|---|---|" + ("---|" if cold else "")]
     any_cell = False
     for n in TARGET_SIZES:
         for a in TARGET_AGENTS:
-            g = next((r for r in rs if r.bricks == n and r.agents == a and r.solver == "gpgp"),
-                     None)
-            e = next((r for r in rs if r.bricks == n and r.agents == a and r.solver == "exact"),
-                     None)
+            def pick(label):
+                return next((r for r in rs if r.bricks == n and r.agents == a
+                             and r.solver == label), None)
+            g, e, c = pick("gpgp"), pick("exact"), pick("cpsat-cold")
             if g is None:
                 continue
             any_cell = True
+            best = max((x for x in (e, c) if x is not None and x.check_ok),
+                       key=lambda x: x.objective, default=None)
             fast = g.check_ok and g.time_s < TARGET_TIME_S
-            good = (e is not None and g.check_ok and e.check_ok
-                    and g.objective >= e.objective - 1e-9)
-            out.append(f"| {n} | {a} | {_t(g)} | {_f(g)} | {_f(e)} | "
-                       f"{num(e.best_bound, 4) if e else '–'} | {'yes' if fast else 'NO'} | "
-                       f"{('yes' if good else 'NO') if e else '–'} |")
+            good = best is not None and g.check_ok and g.objective >= best.objective - 1e-9
+            bound = min((x.best_bound for x in (e, c) if x is not None and x.check_ok
+                         and math.isfinite(x.best_bound)), default=math.nan)
+            out.append(f"| {n} | {a} | {_t(g)} | {_f(g)} | {_f(best)} | {num(bound, 4)} | "
+                       + (f"{_f(c)} | " if cold else "")
+                       + f"{'yes' if fast else 'NO'} | "
+                       f"{('yes' if good else 'NO') if best else '–'} |")
     if not any_cell:
         return ["Scale target: no gpgp run at 100/200 bricks with 6/10 agents in this run."]
     return out
@@ -356,6 +367,7 @@ def _mem(r: Measurement | None) -> str:
 
 def solver_specs(names: list[str] | None = None) -> list[SolverSpec]:
     specs = [s for s in SOLVERS if s.engine != "gpgp" or gpgp_available()]
+    names = names or list(DEFAULT_SOLVERS)
     if names:
         unknown = set(names) - {s.label for s in SOLVERS}
         if unknown:
