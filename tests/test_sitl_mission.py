@@ -137,3 +137,53 @@ def test_fly_a_gripper_mission(sim, mission1):
     s = next(r for r in report.slots if r.id == slot.id)
     assert s.placed and s.error_m < 0.05 and s.support_order_ok
     assert v.landed and not v.armed
+
+
+def test_pymavlink_standard_waypoint_path(sim, tmp_path):
+    """MAVWPLoader file → waypoint_count_send / wp(seq) (legacy MISSION_ITEM) → and back with
+    waypoint_request_list_send / waypoint_request_send, as MAVProxy-style tools do."""
+    from pymavlink import mavutil, mavwp
+
+    v = sim.vehicle("uav2")
+    lat, lon, _ = v.geo.to_geo(*v.home)
+    lines = ["QGC WPL 110",
+             f"0\t1\t0\t16\t0\t0\t0\t0\t{lat:.7f}\t{lon:.7f}\t0\t1",
+             f"1\t0\t3\t22\t0\t0\t0\t0\t0\t0\t3.0\t1",
+             f"2\t0\t3\t16\t0\t0\t0\t0\t{lat + 1e-5:.7f}\t{lon:.7f}\t3.0\t1",
+             f"3\t0\t3\t21\t0\t0\t0\t0\t0\t0\t0\t1"]
+    path = tmp_path / "m.waypoints"
+    path.write_text("\n".join(lines) + "\n")
+    loader = mavwp.MAVWPLoader(target_system=v.system_id, target_component=1)
+    assert loader.load(str(path)) == 4
+    conn = mavutil.mavlink_connection(f"udpout:127.0.0.1:{v.port}", source_system=255)
+    try:
+        conn.mav.heartbeat_send(6, 8, 0, 0, 4)
+        assert conn.recv_match(type="HEARTBEAT", blocking=True, timeout=3)
+        conn.target_system, conn.target_component = v.system_id, 1
+        conn.waypoint_count_send(loader.count())
+        ack = None
+        end = time.monotonic() + 10
+        while ack is None and time.monotonic() < end:
+            m = conn.recv_match(type=["MISSION_REQUEST", "MISSION_REQUEST_INT", "MISSION_ACK"],
+                                blocking=True, timeout=2)
+            if m is None or m.get_srcSystem() != v.system_id:
+                continue
+            if m.get_type() == "MISSION_ACK":
+                ack = m
+            else:
+                conn.mav.send(loader.wp(m.seq))
+        assert ack is not None and ack.type == 0
+        stored = v.mission.items(0)
+        assert [it.command for it in stored] == [16, 22, 16, 21]
+        assert stored[2].x == pytest.approx(lat + 1e-5, abs=1e-6)   # float32 in MISSION_ITEM
+        conn.waypoint_request_list_send()
+        count = conn.recv_match(type="MISSION_COUNT", blocking=True, timeout=3)
+        assert count.count == 4
+        got = []
+        for seq in range(count.count):
+            conn.waypoint_request_send(seq)
+            got.append(conn.recv_match(type="MISSION_ITEM", blocking=True, timeout=3))
+        assert [m.command for m in got] == [16, 22, 16, 21]
+        assert got[2].x == pytest.approx(lat + 1e-5, abs=1e-6)
+    finally:
+        conn.close()
