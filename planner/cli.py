@@ -51,10 +51,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--param", action="append", default=[], metavar="KEY=VALUE",
                    help="solver tuning parameter (repeatable)")
     p.add_argument("--json", action="store_true", help="print the metrics as JSON on stdout")
-    p.add_argument("--trace", nargs="?", const="-", metavar="FILE",
+    p.add_argument("--trace", action="store_true",
                    help="gpgp: print the agents' message log, one line per message (on stderr "
-                        "with --json); with FILE write the full log there (.jsonl: JSON lines, "
-                        "else one JSON list)")
+                        "with --json)")
+    p.add_argument("--trace-file", metavar="FILE",
+                   help="gpgp: write the full message log (.jsonl: JSON lines, else one JSON list)")
     p.add_argument("--gantt", metavar="FILE", help="write a Gantt chart (.png or .svg)")
     p.set_defaults(handler=cmd_plan)
 
@@ -200,22 +201,22 @@ def cmd_plan(args: argparse.Namespace) -> int:
     if crit or args.delta is not None:
         mission = mission.with_criteria(*(crit or (None, None, None)), args.delta)
     options = SolveOptions(variant=args.variant, seed=args.seed, time_limit_s=args.time_limit,
-                           params=parse_params(args.param), trace=bool(args.trace))
+                           params=parse_params(args.param), trace=bool(args.trace or args.trace_file))
     try:
         plan, result = plan_mission(mission, args.solver, options)
     except SolverError as exc:
         print(f"error: {args.solver}: {exc}", file=sys.stderr)
         return 1
-    if args.trace and result.trace is not None:
+    if (args.trace or args.trace_file) and result.trace is not None:
         from planner.gpgp.trace import format_line, write_log
-        if args.trace == "-":
+        if args.trace:
             out = sys.stderr if args.json else sys.stdout
             for msg in result.trace:
                 print(format_line(msg), file=out)
-        else:
-            write_log(result.trace, args.trace)
-            print(f"wrote {len(result.trace)} messages to {args.trace}", file=sys.stderr)
-    elif args.trace:
+        if args.trace_file:
+            write_log(result.trace, args.trace_file)
+            print(f"wrote {len(result.trace)} messages to {args.trace_file}", file=sys.stderr)
+    elif args.trace or args.trace_file:
         print(f"note: the {args.solver} solver keeps no message log", file=sys.stderr)
     violations = check_plan(mission, plan)
     if violations:

@@ -107,7 +107,8 @@ def test_cli_trace_lines_and_file(tmp_path, capsys):
     assert any("Hello" in line and "discovery" in line for line in out)
     assert any("Commitments" in line and "settled" in line for line in out)
     log = tmp_path / "log.jsonl"
-    assert main(["plan", mission, "--solver", "gpgp", "--trace", str(log)]) == 0
+    assert main(["plan", "--trace", mission, "--trace-file", str(log)]) == 0
+    assert "Hello" in capsys.readouterr().out
     lines = log.read_text().splitlines()
     assert lines and all(json.loads(x)["type"] in MESSAGE_TYPES for x in lines)
     write_log([json.loads(x) for x in lines], tmp_path / "log.json")
