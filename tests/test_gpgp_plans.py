@@ -180,3 +180,26 @@ def test_a_stranger_is_refused(mission1):
     agent = PlanningAgent(subjective_view(p, "uav1"), InProcessTransport(), GpgpParams())
     with pytest.raises(ProtocolError, match="not in the team"):
         agent.handle(Hello("intruder", "uav", 1))
+
+
+def test_deterministic_across_processes():
+    """Same seed, different hash seeds: the same conversation and plan (no set-order luck)."""
+    import os
+    import subprocess
+    import sys
+
+    code = ("import hashlib, json\n"
+            "from planner.mission import load_mission\n"
+            "from planner.problem import derive_problem\n"
+            "from planner.solvers import solve, SolveOptions\n"
+            f"p = derive_problem(load_mission({str(MISSIONS / 'paper_mission2.yaml')!r}))\n"
+            "r = solve(p, 'gpgp', SolveOptions(trace=True, seed=5))\n"
+            "s = sorted((k, v.option, v.starts) for k, v in r.schedule.items())\n"
+            "print(hashlib.sha256(json.dumps([r.trace, s]).encode()).hexdigest())\n")
+    digests = set()
+    for h in ("1", "2"):
+        env = {**os.environ, "PYTHONHASHSEED": h}
+        out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
+                             text=True, check=True)
+        digests.add(out.stdout.strip())
+    assert len(digests) == 1
