@@ -100,6 +100,12 @@ def test_bad_settings_are_refused(mission1):
         solve(p, "gpgp", SolveOptions(variant="fast"))
     with pytest.raises(SolverError, match="r2_mode"):
         solve(p, "gpgp", SolveOptions(params={"r2_mode": "sometimes"}))
+    with pytest.raises(SolverError, match="trade_restarts must be int"):
+        solve(p, "gpgp", SolveOptions(params={"trade_restarts": "many"}))
+    with pytest.raises(SolverError, match="delta must lie in"):
+        solve(p, "gpgp", SolveOptions(params={"delta": 1.5}))
+    ok = solve(p, "gpgp", SolveOptions(params={"max_rounds": 40.0, "delta": 1}))
+    assert ok.info["params"] == {"max_rounds": 40, "delta": 1.0}
 
 
 def test_a_silent_agent_is_reported_not_waited_for(mission1):

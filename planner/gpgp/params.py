@@ -40,12 +40,33 @@ class GpgpParams:
         if unknown:
             raise ValueError(f"unknown gpgp parameter(s): {', '.join(unknown)} "
                              f"(known: {', '.join(sorted(known))})")
+        for key, value in params.items():
+            params[key] = _typed(key, value, _KINDS[key])
         out = replace(cls(), **params)
-        if out.max_rounds is not None and int(out.max_rounds) != out.max_rounds:
-            raise ValueError(f"max_rounds must be an integer, got {out.max_rounds!r}")
+        if out.delta is not None and not 0.0 <= out.delta <= 1.0:
+            raise ValueError(f"delta must lie in [0, 1] (the paper uses [0.5, 1)), got {out.delta}")
         if out.r2_mode not in ("", "binary", "endtime"):
             raise ValueError(f"r2_mode must be binary or endtime, got {out.r2_mode!r}")
         return out
 
     def as_dict(self) -> dict[str, Any]:
         return {f.name: getattr(self, f.name) for f in fields(self)}
+
+
+_KINDS = {f.name: f.type.replace(" ", "") for f in fields(GpgpParams)}
+
+
+def _typed(key: str, value: Any, kind: str) -> Any:
+    """The value as the parameter's type, or ValueError naming the parameter."""
+    if value is None and kind.endswith("|None"):
+        return None
+    base = kind.removesuffix("|None")
+    ok = {"bool": isinstance(value, bool),
+          "int": isinstance(value, int) and not isinstance(value, bool)
+          or isinstance(value, float) and value.is_integer(),
+          "float": isinstance(value, (int, float)) and not isinstance(value, bool),
+          "str": isinstance(value, str)}[base]
+    if not ok:
+        raise ValueError(f"parameter {key} must be {base}"
+                         f"{' or null' if kind.endswith('|None') else ''}, got {value!r}")
+    return {"int": int, "float": float}.get(base, lambda v: v)(value)
