@@ -639,7 +639,9 @@ class Vehicle:
             self.alive = False
             self.died_at = t
             self.armed = False
-            self.world.kill(self.id, t)
+            for agent in self.world.kill(self.id, t) - {self.id}:
+                self.world_changed(agent)
+            self.gripper_state = self.world.gripper_state(self.id)
         if not self.alive:
             self.dyn.step(dt, None, False)
             return

@@ -206,13 +206,17 @@ class World:
                             f"({brick.centre[0]:.2f}, {brick.centre[1]:.2f}, {brick.centre[2]:.2f})"))
         return changed
 
-    def kill(self, agent: str, t: float) -> None:
-        """A carrier died: whatever it held falls."""
+    def kill(self, agent: str, t: float) -> set[str]:
+        """A carrier died: whatever it held falls.  Returns the agents whose gripper changed."""
         g = self.gripper(agent)
         brick = self.bricks.get(g.brick) if g.brick else None
         g.state, g.brick = OPEN, None
-        if brick is not None:
-            self._drop(brick, t, f"carrier {agent} died")
+        if brick is None:
+            return {agent}
+        holders = set(brick.holders) | {agent}
+        self._drop(brick, t, f"carrier {agent} died")
+        g.state = OPEN
+        return holders
 
     def _drop(self, brick: WorldBrick, t: float, why: str) -> None:
         for other in list(brick.holders):

@@ -212,3 +212,12 @@ def test_ugv_arm_cannot_place_above_its_reach(world):
         world.release("ugv1", 2.0, reach_height=0.3)
     assert low.state == "placed" and low.top == pytest.approx(0.2)
     assert high.state == "dropped"                  # would rest at 0.4 m > 0.3 m reach
+
+
+def test_partner_of_a_dead_carrier_closes_on_nothing(world):
+    b = world.bricks["orange#0"]
+    left, right = geometry.grip_offsets(b.length, 2)
+    world.grab("uav1", grip_above(b, left), 0.0, 0.0)
+    world.grab("uav2", grip_above(b, right), 0.0, 0.5)
+    assert world.kill("uav1", 1.0) == {"uav1", "uav2"}
+    assert world.gripper_state("uav2") == CLOSED and world.gripper_state("uav1") == OPEN
