@@ -55,17 +55,46 @@ class UgvRunner(Runner):
                 raise self.fail(f"arming refused — {result.describe()}")
             yield from self.wait(1.0)
         self.log("armed")
+        self.armed = True
 
     def perform(self, a: Action) -> Iterator:
         if a.action in ("GP", "GW"):
-            yield from self.drive(a)
+            board = self.ctx.board
+            xy = (a.target[0], a.target[1])
+            if not board.claim(self.id, xy, a.brick):
+                self.log("wait", f"for space at ({xy[0]:.1f}, {xy[1]:.1f})")
+                while not board.claim(self.id, xy, a.brick):
+                    yield from self.idle()
+            arm = self.cfg.arm
+            offset = arm.offset if arm else (0.0, 0.0)
+            yield from self.drive(arm_pose(xy, math.radians(a.yaw_deg), offset))
         else:
             yield from self.grip(a.action == "PU", a)
+            self.ctx.board.free(self.id)
 
-    def drive(self, a: Action) -> Iterator:
-        arm = self.cfg.arm
-        offset = arm.offset if arm else (0.0, 0.0)
-        goal = arm_pose((a.target[0], a.target[1]), math.radians(a.yaw_deg), offset)
+    def idle(self) -> Iterator:
+        """Wait; if standing near a spot another agent claims or wants, drive out of the way."""
+        p = self.position()
+        if p is not None and self.armed and self.ctx.board.in_the_way(self.id, p, self.brick):
+            spot = self.park_spot(p)
+            self.log("make_way", f"to ({spot[0]:.1f}, {spot[1]:.1f})")
+            yaw = math.atan2(spot[1] - p[1], spot[0] - p[0])
+            yield from self.drive(Pose(spot[0], spot[1], yaw))
+            return
+        yield
+
+    def park_spot(self, here) -> tuple[float, float]:
+        home = self.cfg.home
+        d = math.hypot(home[0] - here[0], home[1] - here[1])
+        steps = max(1, int(d / 0.5))
+        for k in range(1, steps + 1):
+            f = k / steps
+            p = (here[0] + f * (home[0] - here[0]), here[1] + f * (home[1] - here[1]))
+            if not self.ctx.board.in_the_way(self.id, p, self.brick):
+                return p
+        return (home[0], home[1])
+
+    def drive(self, goal: Pose) -> Iterator:
         follower = PathFollower(goal, self.limits)
         while True:
             pose = self.pose()
@@ -95,8 +124,11 @@ class UgvRunner(Runner):
         self.log(what, a.brick)
 
     def finish(self) -> Iterator:
+        """Plan done: drive home (out of everyone's way) and hold."""
         if not self.actions:
             return
+        h = self.cfg.home
+        yield from self.drive(Pose(h[0], h[1], math.radians(self.cfg.home_yaw_deg)))
         self.cmd = Command(0.0, 0.0)
         tout = self.cfg.timeouts
         yield from self.await_command(self.link.mode_tracker("HOLD", tout.command_s,
