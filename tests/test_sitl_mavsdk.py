@@ -20,7 +20,7 @@ from mavsdk.asyncio.plugins.mission_raw import MissionRawAsync  # noqa: E402
 from mavsdk.asyncio.plugins.offboard import OffboardAsync  # noqa: E402
 from mavsdk.asyncio.plugins.param import ParamAsync  # noqa: E402
 from mavsdk.asyncio.plugins.telemetry import TelemetryAsync  # noqa: E402
-from mavsdk.plugins.mission_raw import MissionItem  # noqa: E402
+from mavsdk.plugins.mission_raw import MissionItem, MissionRawError  # noqa: E402
 from mavsdk.plugins.offboard import PositionNedYaw, VelocityBodyYawspeed  # noqa: E402
 from mavsdk.plugins.telemetry import FlightMode, LandedState  # noqa: E402
 
@@ -283,6 +283,41 @@ def test_mavsdk_ardupilot_flavour(mission1):
             u, g = sim.vehicle("uav1"), sim.vehicle("ugv1")
             await asyncio.gather(copter(Plugins(systems[u.system_id]), u),
                                  rover(Plugins(systems[g.system_id]), g))
+
+    with sim:
+        asyncio.run(main())
+
+
+def test_mavsdk_recovers_from_dropped_acks(mission1):
+    """What a real client sees of injected faults: MAVSDK's command retry gets the second
+    COMMAND_ACK.  MAVSDK does not resend anything when the final MISSION_ACK is lost: its
+    upload reports TIMEOUT although the vehicle stored the mission, and a second upload
+    succeeds."""
+    ports = {a.id: PORT_BASE + 20 + k for k, a in enumerate(mission1.agents)}
+    faults = Faults(arm_ready_after_s=1.0, drop_command_ack={400: 1}, drop_mission_ack=1)
+    sim = Simulation.from_mission(mission1, speedup=10.0, ports=ports, faults=faults)
+    v = sim.vehicle("uav1")
+
+    async def main():
+        config = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
+        async with Mavsdk(config) as sdk:
+            await sdk.add_any_connection(f"udpout://127.0.0.1:{v.port}")
+            drone = await sdk.first_autopilot(timeout_s=10)
+            p = Plugins(drone)
+            await arm(p)                                  # first ACK lost, MAVSDK resends
+            assert v.armed and v.ack_drops == {400: 1}
+            items = mission_items(v, sim.world.bricks["red#0"])
+            outcome = "uploaded"
+            try:
+                await p.mission.upload_mission(items)
+            except MissionRawError as exc:
+                outcome = str(exc)
+            assert "TIMEOUT" in outcome
+            assert len(v.mission.items(0)) == len(items)  # stored all the same
+            assert v.mission_ack_drops == 1
+            await p.mission.upload_mission(items)         # the client's retry
+            got = await p.mission.download_mission()
+            assert [i.command for i in got] == [i.command for i in items]
 
     with sim:
         asyncio.run(main())
