@@ -111,7 +111,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     if result.refused:
         print(f"error: not started — {result.refused}", file=sys.stderr)
         return 2
-    print_summary(result.summary, _say)
+    print_summary(result.summary, _say, result.outcome)
     for name, path in result.files.items():
         _say(f"{name}: {path}")
     return 0 if result.ok else 1

@@ -31,23 +31,40 @@ def plan_for(mission, solver: str, say: Callable[[str], None]):
 def fly_in_mock(mission, plan, out_dir: Path | None, speedup: float = 5.0,
                 flavour: str | None = None, faults=None, progress: bool = True,
                 say: Callable[[str], None] = print, configs: dict | None = None,
-                ports: dict[str, int] | None = None) -> RunResult:
+                unreachable: tuple[str, ...] = ()) -> RunResult:
     """Fly `plan` in a fresh in-process Simulation of `mission`; returns the run result.
 
-    configs: the executive's agent configs (default: the mission's); ports: move simulated
-    vehicles to other ports (to test a vehicle that never answers)."""
+    The simulated vehicles take free UDP ports (so runs never collide with anything else on
+    the machine) and the executive's configs are pointed at them.  configs: the executive's
+    agent configs (default: the mission's); unreachable: agents whose link is pointed at a
+    port nobody answers on (a vehicle that is off)."""
     from sitl_mock import Simulation
 
     configs = dict(configs or {a.id: a for a in mission.agents})
     if flavour:
         configs = {k: replace(c, autopilot=flavour) for k, c in configs.items()}
     sim = Simulation.from_mission(mission, speedup=speedup, flavour=flavour, faults=faults,
-                                  ports=ports)
+                                  ports={a.id: 0 for a in mission.agents})
     with sim:
+        for c in sim.connections():
+            if c.agent in configs:
+                port = _unused_port() if c.agent in unreachable else c.port
+                configs[c.agent] = replace(configs[c.agent], url=f"udpout://{c.host}:{port}")
+
         def report() -> dict:
             return sim.world_report().to_dict()
         return fly_plan(plan, configs, sim.clock, out_dir, fence_of(mission), heights_of(mission),
                         say, progress, report)
+
+
+def _unused_port() -> int:
+    import socket
+
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()
+    return port
 
 
 def run_demo(mission_path: str | None, out_dir: Path, speedup: float = 5.0,
@@ -73,7 +90,7 @@ def run_demo(mission_path: str | None, out_dir: Path, speedup: float = 5.0,
         (out_dir / "world.json").write_text(json.dumps(summary.wall, indent=1) + "\n",
                                             encoding="utf-8")
     say("")
-    print_summary(summary, say)
+    print_summary(summary, say, result.outcome)
     say(f"wall-clock time {wall_s:.1f} s")
     for name, path in sorted(result.files.items()):
         say(f"{name}: {path}")

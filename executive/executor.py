@@ -4,6 +4,7 @@ state — hold, then land — and says so."""
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 from typing import Callable
 
@@ -27,6 +28,8 @@ class Outcome:
     failed_agent: str = ""
     safe_state: list[str] = field(default_factory=list)   # one line per vehicle
     duration_s: float = 0.0                 # plan clock at the end
+    cpu_s: float = 0.0                      # CPU of the tick loop and the link threads
+    wall_s: float = 0.0                     # wall seconds the execution took
 
 
 def build_runners(plan: Plan, configs: dict[str, AgentConfig], links: dict[str, Link],
@@ -53,6 +56,14 @@ class Executive:
         self.stop_requested = ""
 
     def run(self) -> Outcome:
+        cpu0, wall0 = time.thread_time(), time.monotonic()
+        rx0 = sum(link.rx_cpu_s for link in self.links.values())
+        out = self._run()
+        out.cpu_s = time.thread_time() - cpu0 + sum(l.rx_cpu_s for l in self.links.values()) - rx0
+        out.wall_s = time.monotonic() - wall0
+        return out
+
+    def _run(self) -> Outcome:
         clock = self.clock
         self.ctx.t0 = t0 = clock.now()
         for r in self.runners:

@@ -97,6 +97,8 @@ def write_outputs(plan: Plan, summary: Summary, out_dir: Path, outcome: Outcome
     files = {}
     d = summary.to_dict()
     d["safe_state"] = outcome.safe_state
+    d["executive"] = {"cpu_s": round(outcome.cpu_s, 3), "wall_s": round(outcome.wall_s, 3),
+                      "vehicles": len(plan.agents)}
     files["summary"] = out_dir / "summary.json"
     files["summary"].write_text(json.dumps(d, indent=1) + "\n", encoding="utf-8")
     files["gantt_plan"] = draw_gantt(plan, out_dir / "gantt-plan.png")
@@ -110,6 +112,11 @@ def write_outputs(plan: Plan, summary: Summary, out_dir: Path, outcome: Outcome
     return files
 
 
-def print_summary(summary: Summary, say: Callable[[str], None] = print) -> None:
+def print_summary(summary: Summary, say: Callable[[str], None] = print,
+                  outcome: Outcome | None = None) -> None:
     for line in format_summary(summary).splitlines():
         say(line)
+    if outcome is not None and outcome.wall_s > 0:
+        say(f"executive CPU {outcome.cpu_s:.1f} s in {outcome.wall_s:.1f} s wall "
+            f"({100 * outcome.cpu_s / outcome.wall_s:.0f} % of one core, tick loop + link "
+            "threads)")

@@ -107,6 +107,7 @@ class Link:
         self._next_hb = 0.0
         self.sent = 0
         self.received = 0
+        self.rx_cpu_s = 0.0          # CPU seconds of the receive thread so far
 
     # -- connection -------------------------------------------------------------------------
     def open(self) -> "Link":
@@ -158,7 +159,14 @@ class Link:
 
     # -- receiving --------------------------------------------------------------------------
     def _rx_loop(self) -> None:
+        try:
+            self._rx_until_stopped()
+        finally:
+            self.rx_cpu_s = time.thread_time()
+
+    def _rx_until_stopped(self) -> None:
         while not self._stop.is_set():
+            self.rx_cpu_s = time.thread_time()
             conn = self._conn
             if conn is None:
                 return

@@ -107,7 +107,7 @@ def test_a_vehicle_that_never_answers_is_refused_by_name(mission, plan):
     configs = {a.id: replace(a, timeouts=replace(a.timeouts, connect_s=3.0))
                for a in mission.agents}
     result = fly_in_mock(mission, plan, None, SPEEDUP, progress=False, say=quiet,
-                         configs=configs, ports={"uav2": 0})
+                         configs=configs, unreachable=("uav2",))
     assert not result.ok and result.outcome is None
     assert "uav2: heartbeat — no heartbeat from system 2" in result.refused
     assert "uav1" not in result.refused
