@@ -57,9 +57,10 @@ class Executive:
 
     def run(self) -> Outcome:
         cpu0, wall0 = time.thread_time(), time.monotonic()
-        rx0 = sum(link.rx_cpu_s for link in self.links.values())
+        rx0 = sum(getattr(link, "rx_cpu_s", 0.0) for link in self.links.values())
         out = self._run()
-        out.cpu_s = time.thread_time() - cpu0 + sum(l.rx_cpu_s for l in self.links.values()) - rx0
+        rx1 = sum(getattr(link, "rx_cpu_s", 0.0) for link in self.links.values())
+        out.cpu_s = time.thread_time() - cpu0 + rx1 - rx0
         out.wall_s = time.monotonic() - wall0
         return out
 
