@@ -16,7 +16,7 @@ from sitl_mock.frames import Geo, LocalFrame, vec_ned, yaw_ned
 from sitl_mock.link import Endpoint, mavlink
 from sitl_mock.mission_protocol import MissionItem, MissionProtocol
 from sitl_mock.mission_runner import COMPLETE, MissionRunner
-from sitl_mock.multicopter import Limits, Multicopter, Target, wrap
+from sitl_mock.multicopter import Limits, Multicopter, Target
 from sitl_mock.params import ParamStore, default_params
 from sitl_mock.rover import Rover
 from sitl_mock.streams import StreamTable
@@ -84,7 +84,6 @@ class Vehicle:
         self.setpoint_t: float | None = None      # sim time of the last setpoint
         self.setpoint_wall: float | None = None   # wall time of the last setpoint
         self.setpoint_vel_only = False
-        self.stream_start: float | None = None
         self.takeoff_goal: tuple[float, float, float] | None = None
         self.airborne = False
         self.armed_at = 0.0
@@ -512,8 +511,6 @@ class Vehicle:
                     and self.takeoff_goal is None:
                 return       # ArduCopter needs a takeoff first
         now = time.monotonic()
-        if self.setpoint_wall is None or now - self.setpoint_wall > self._loss_timeout():
-            self.stream_start = now
         self.setpoint = tgt
         self.setpoint_t = t
         self.setpoint_wall = now

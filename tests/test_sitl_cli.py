@@ -8,7 +8,6 @@ import os
 import signal
 import subprocess
 import sys
-import time
 
 from sitl_mock.cli import faults_from_args, register
 from sitl_mock.client import Client
