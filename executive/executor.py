@@ -19,6 +19,7 @@ from planner.agent_config import AgentConfig
 from planner.plan import Plan
 
 LAND_WAIT_S = 60.0
+STALL_PERIODS = 5          # a tick this many periods late is logged as a stall
 
 
 @dataclass
@@ -82,9 +83,13 @@ class Executive:
                     except ActionFailed as exc:
                         failure = exc
                         break
+                    late = now - r.next_tick
                     r.next_tick += r.period
                     if r.next_tick < now - 2 * r.period:     # we fell behind: do not burst
                         r.next_tick = now + r.period
+                        if late > STALL_PERIODS * r.period:
+                            self.log.add(now - t0, r.id, "", "stall",
+                                         None, f"setpoint tick {late:.2f} s late")
                 if failure or self.stop_requested or all(r.done for r in self.runners):
                     break
                 pending = [r.next_tick for r in self.runners if not r.done]

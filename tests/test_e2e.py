@@ -146,3 +146,15 @@ def test_a_vehicle_dying_mid_run_stops_everything_safely(mission, plan):
     assert "link lost" in lines["uav2"]
     assert result.summary.bricks_placed_count < len(plan.bricks)
     assert not result.summary.wall["ok"]
+
+
+def test_an_action_overrunning_its_timeout_fails_clearly(mission, plan):
+    configs = {a.id: replace(a, timeouts=replace(a.timeouts, action_factor=1.0,
+                                                 action_margin_s=0.0))
+               for a in mission.agents}
+    result = fly_in_mock(mission, plan, None, SPEEDUP, progress=False, say=quiet,
+                         configs=configs)
+    assert not result.ok
+    failure = result.outcome.failure
+    assert "timed out after" in failure and "(planned" in failure
+    assert result.summary.failure == failure

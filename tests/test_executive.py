@@ -322,3 +322,42 @@ def test_agent_config_timeouts_make_the_action_limit():
     a = act("uav1", "GP", "B1", 10, 30)
     c = replace(cfg("uav1"), timeouts=Timeouts(action_factor=2.0, action_margin_s=20.0))
     assert action_timeout(a, c) == 60.0
+
+
+class InterruptedRunner(TimedRunner):
+    def perform(self, action):
+        yield from self.wait(3.0)
+        raise KeyboardInterrupt
+
+
+def test_ctrl_c_holds_then_lands_every_vehicle_and_says_so():
+    a1 = act("uav1", "GW", "B1", 0, 10)
+    b1 = act("uav2", "GW", "B2", 0, 10)
+    plan = make_plan([a1, b1])
+    clock = StepClock()
+    configs = {a: cfg(a) for a in plan.agents}
+    links = {a: FakeLink(clock) for a in plan.agents}
+    for link in links.values():
+        link.tel.armed = True
+        link.tel.landed_state = 2                  # in the air
+    said = []
+
+    def factory(plan, configs, links, ctx):
+        return [InterruptedRunner(configs[a], links[a], e["actions"], ctx)
+                for a, e in plan.agents.items()]
+
+    ex = Executive(plan, configs, links, clock, ExecLog(), say=said.append,
+                   runner_factory=factory)
+    for link in links.values():                    # the vehicles land when told to
+        orig = link.mode_tracker
+
+        def land_when_told(name, *a, _link=link, _orig=orig, **k):
+            if name == "LAND":
+                _link.tel.landed_state = 1
+            return _orig(name, *a, **k)
+        link.mode_tracker = land_when_told
+    outcome = ex.run()
+    assert not outcome.ok and outcome.failure == "interrupted (Ctrl-C)"
+    assert all(link.modes == ["HOLD", "LAND"] for link in links.values())
+    assert "bringing every vehicle to a safe state: hold, then land" in said
+    assert all("landed" in line for line in outcome.safe_state)
