@@ -3,6 +3,7 @@ shared simulated clock, run by one background thread."""
 
 from __future__ import annotations
 
+import logging
 import math
 import select
 import threading
@@ -16,6 +17,8 @@ from sitl_mock.frames import DEFAULT_ORIGIN, Geo
 from sitl_mock.link import Endpoint
 from sitl_mock.vehicle import Vehicle
 from sitl_mock.world import World, WorldReport
+
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -175,6 +178,7 @@ class Simulation:
                     raise
         except BaseException as exc:   # keep the failure for whoever looks
             self.error = exc
+            log.exception("the simulation thread stopped")
             raise
 
     def _iterate(self) -> None:

@@ -10,6 +10,7 @@ from dataclasses import dataclass
 DEFAULT_RATES: dict[int, tuple[str, float]] = {
     0: ("HEARTBEAT", 1.0),
     1: ("SYS_STATUS", 1.0),
+    24: ("GPS_RAW_INT", 1.0),
     30: ("ATTITUDE", 20.0),
     32: ("LOCAL_POSITION_NED", 10.0),
     33: ("GLOBAL_POSITION_INT", 10.0),

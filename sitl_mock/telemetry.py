@@ -72,6 +72,18 @@ def global_position_int(v, mav):
                                           int(ve * 100), int(vd * 100), hdg)
 
 
+def gps_raw_int(v, mav):
+    x, y, z = v.position
+    lat, lon, alt = v.geo.to_geo(x, y, z)
+    vx, vy, _ = v.velocity
+    speed = math.hypot(vx, vy)
+    cog = int(round(math.degrees(math.atan2(vx, vy)) * 100)) % 36000 if speed > 0.1 else 65535
+    fix = 3 if v.ready() else 0
+    return mav.gps_raw_int_encode(int(v.clock.now() * 1e6), fix, int(round(lat * 1e7)),
+                                  int(round(lon * 1e7)), int(round(alt * 1000)), 80, 120,
+                                  int(speed * 100), cog, 14 if fix else 0)
+
+
 def extended_sys_state(v, mav):
     return mav.extended_sys_state_encode(0, v.landed_state())
 
@@ -103,7 +115,7 @@ def autopilot_version(v, mav):
 
 
 ENCODERS = {
-    0: heartbeat, 1: sys_status, 30: attitude, 32: local_position_ned,
+    0: heartbeat, 1: sys_status, 24: gps_raw_int, 30: attitude, 32: local_position_ned,
     33: global_position_int, 42: mission_current, 147: battery_status,
     148: autopilot_version, 242: home_position, 245: extended_sys_state, 252: gripper,
 }

@@ -222,7 +222,7 @@ class Vehicle:
         kind = m.get_type()
         if kind in ("COMMAND_LONG", "COMMAND_INT"):
             self._command(m)
-        elif kind == "SET_POSITION_TARGET_LOCAL_NED":
+        elif kind in ("SET_POSITION_TARGET_LOCAL_NED", "SET_POSITION_TARGET_GLOBAL_INT"):
             self._setpoint(m)
         elif kind.startswith("PARAM_"):
             self._param(m)
@@ -467,7 +467,18 @@ class Vehicle:
         yaw = self.yaw
         c, s = math.cos(yaw), math.sin(yaw)
         tgt = Target()
-        if frame == 1:        # LOCAL_NED, origin at home
+        if m.get_type() == "SET_POSITION_TARGET_GLOBAL_INT":
+            if frame not in (0, 3, 5, 6, 10, 11):
+                return
+            if use_pos:
+                gx, gy = self.geo.to_enu(m.lat_int / 1e7, m.lon_int / 1e7)
+                gz = m.alt - self.geo.alt if frame in (0, 5) else self.home[2] + m.alt
+                tgt.pos = (gx, gy, gz)
+            if use_vel:
+                tgt.vel = vec_ned((m.vx, m.vy, m.vz))
+            if use_acc:
+                tgt.acc = vec_ned((m.afx, m.afy, m.afz))
+        elif frame == 1:      # LOCAL_NED, origin at home
             if use_pos:
                 tgt.pos = self.local.enu(m.x, m.y, m.z)
             if use_vel:
@@ -495,6 +506,15 @@ class Vehicle:
             if use_acc:
                 tgt.acc = body(m.afx, m.afy, m.afz)
         else:
+            return
+        for name in ("pos", "vel", "acc"):          # a NaN component makes the part unusable
+            value = getattr(tgt, name)
+            if value is not None and not all(math.isfinite(c) for c in value):
+                setattr(tgt, name, None)
+        if tgt.body_speed is not None and not math.isfinite(tgt.body_speed):
+            tgt.body_speed = None
+        if tgt.pos is None and tgt.vel is None and tgt.acc is None and tgt.body_speed is None \
+                and (use_pos or use_vel or use_acc):
             return
         if use_yaw and not math.isnan(m.yaw):
             tgt.yaw = yaw_ned(m.yaw)

@@ -306,3 +306,38 @@ def test_px4_takeoff_land_and_auto_disarm(px4):
         assert c.wait("EXTENDED_SYS_STATE", lambda m: m.landed_state == 4, timeout=3)
         assert c.wait("HEARTBEAT", lambda m: not m.base_mode & 128, timeout=8)
         assert v.landed and not v.armed
+
+
+def test_command_int_and_global_setpoints(px4):
+    v = px4.vehicle("uav1")
+    with client(px4, "uav1") as c:
+        since = c.mark()
+        c.mav.command_int_send(1, 1, 6, 31011, 0, 0, 0, 0, 0, 0, 0, 0, 0)
+        assert c.wait("COMMAND_ACK", lambda m: m.command == 31011, since=since).result == 3
+        gps = c.wait("GPS_RAW_INT", lambda m: m.fix_type == 3, timeout=3)
+        assert gps.satellites_visible > 0
+        px4.wait_until(0.5)
+        assert c.result(400, 1, retries=2) == 0
+        assert c.result(22, 0, 0, 0, math.nan, math.nan, math.nan, v.geo.alt + 3.0) == 0
+        assert c.wait("HEARTBEAT", lambda m: m.custom_mode == PX4_HOLD, timeout=5)
+        # DO_REPOSITION as COMMAND_INT (lat/lon as degE7): hold 2 m further east
+        lat, lon, alt = v.geo.to_geo(v.home[0] + 2.0, v.home[1], 3.0)
+        since = c.mark()
+        c.mav.command_int_send(1, 1, 0, 192, 0, 0, -1, 0, 0, math.nan, round(lat * 1e7),
+                               round(lon * 1e7), alt)
+        assert c.wait("COMMAND_ACK", lambda m: m.command == 192, since=since).result == 0
+        px4.wait_until(px4.clock.now() + 8.0)
+        assert v.position[0] == pytest.approx(v.home[0] + 2.0, abs=0.05)
+        # SET_POSITION_TARGET_GLOBAL_INT in OFFBOARD, relative altitude; NaNs are ignored
+        lat, lon, _ = v.geo.to_geo(v.home[0], v.home[1] + 2.0, 0.0)
+        end = time.monotonic() + 1.5
+        while time.monotonic() < end:
+            c.mav.set_position_target_global_int_send(0, 1, 1, 6, MASK_POS_YAW, round(lat * 1e7),
+                                                      round(lon * 1e7), 4.0, 0, 0, 0, 0, 0, 0,
+                                                      math.pi / 2, 0)
+            c.setpoint(1, 3576, pos=(math.nan, 0.0, 0.0))
+            if v.mode_name != "OFFBOARD":
+                c.mav.command_long_send(1, 1, 176, 0, 129, 6, 0, 0, 0, 0, 0)
+            time.sleep(0.02)
+        assert v.mode_name == "OFFBOARD"
+        assert math.dist(v.position, (v.home[0], v.home[1] + 2.0, 4.0)) < 0.1
