@@ -254,18 +254,21 @@ def test_ardupilot_rover_stops_three_seconds_after_last_target(ardupilot):
         assert v.setpoint is None
         assert r.set_mode_number(15) == 0
         r.setpoint(8, 1479, vel=(0.8, 0, 0), yaw_rate=0.0)   # one target, then silence
-        sent = time.monotonic()
-        time.sleep(0.2)
+        end = time.monotonic() + 2.0
+        while v.setpoint is None and time.monotonic() < end:
+            time.sleep(0.005)
         assert v.setpoint is not None and v.setpoint.body_speed == pytest.approx(0.8)
-        assert math.hypot(*v.velocity[:2]) > 0.3
-        while time.monotonic() - sent < 2.5:
+        samples = []                                  # (wall s since the target, speed)
+        end = time.monotonic() + 6.0
+        while time.monotonic() < end and (not samples or samples[-1][0] < 3.5):
+            age = v.setpoint_age()
+            samples.append((age, math.hypot(*v.velocity[:2])))
             time.sleep(0.05)
-        assert math.hypot(*v.velocity[:2]) > 0.3     # still driving before the timeout
-        while time.monotonic() - sent < 3.5:
-            time.sleep(0.05)
+        driving = [sp for age, sp in samples if 1.0 < age < 2.8]
+        assert driving and min(driving) > 0.3         # still driving before the timeout
         ardupilot.wait_until(ardupilot.clock.now() + 3.0)
-        assert math.hypot(*v.velocity[:2]) < 0.05
-        assert v.mode_name == "GUIDED"
+        assert math.hypot(*v.velocity[:2]) < 0.05     # stopped after it
+        assert v.setpoint is None and v.mode_name == "GUIDED"
 
 
 def test_ardupilot_copter_guided_needs_takeoff(ardupilot):
