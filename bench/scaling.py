@@ -218,7 +218,7 @@ def plot(rows: list[Measurement], path: str | Path) -> Path:
     import matplotlib.pyplot as plt
 
     path = Path(path)
-    crits = sorted({(r.alpha, r.beta, r.gamma) for r in rows})
+    crits = sorted({(r.alpha, r.beta, r.gamma) for r in rows}, reverse=True)
     fig, axes = plt.subplots(1, len(crits), figsize=(7.5 * len(crits), 5), squeeze=False)
     styles = {"gpgp": "o-", "gpgp-paper": "s--", "auction": "^-.", "exact": "D:",
               "cpsat-cold": "x:"}
