@@ -12,6 +12,8 @@ from typing import Callable
 from executive.cli import fence_of, heights_of
 from executive.mission_run import RunResult, fly_plan, print_summary
 
+LOSS_FLOOR_WALL_S = 0.5    # link loss: 3 s of sim time, but at least this much wall time
+
 
 def plan_for(mission, solver: str, say: Callable[[str], None]):
     from planner.check import check_plan
@@ -54,7 +56,7 @@ def fly_in_mock(mission, plan, out_dir: Path | None, speedup: float = 5.0,
         def report() -> dict:
             return sim.world_report().to_dict()
         return fly_plan(plan, configs, sim.clock, out_dir, fence_of(mission), heights_of(mission),
-                        say, progress, report)
+                        say, progress, report, loss_floor_wall_s=LOSS_FLOOR_WALL_S)
 
 
 def _unused_port() -> int:

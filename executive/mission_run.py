@@ -30,12 +30,14 @@ class RunResult:
     files: dict[str, Path] = field(default_factory=dict)
 
 
-def open_links(configs: dict[str, AgentConfig], clock: Clock) -> dict[str, Link]:
+def open_links(configs: dict[str, AgentConfig], clock: Clock, loss_floor_wall_s: float = 0.0
+               ) -> dict[str, Link]:
     links = {}
     for aid, cfg in configs.items():
         links[aid] = Link(aid, cfg.url, cfg.system_id, clock, flavour=cfg.autopilot,
                           vehicle=cfg.type, component_id=cfg.component_id,
-                          heartbeat_timeout_s=cfg.timeouts.heartbeat_s).open()
+                          heartbeat_timeout_s=cfg.timeouts.heartbeat_s,
+                          loss_floor_wall_s=loss_floor_wall_s).open()
     return links
 
 
@@ -51,13 +53,17 @@ def progress_printer(say: Callable[[str], None], verbose: bool = False):
 def fly_plan(plan: Plan, configs: dict[str, AgentConfig], clock: Clock, out_dir: Path | None,
              fence: Fence | None = None, brick_heights: dict[str, float] | None = None,
              say: Callable[[str], None] = print, progress: bool = True,
-             world_report: Callable[[], dict] | None = None) -> RunResult:
-    """Connect, preflight, execute; `world_report` (a simulator's) is folded into the summary."""
+             world_report: Callable[[], dict] | None = None,
+             loss_floor_wall_s: float = 0.0) -> RunResult:
+    """Connect, preflight, execute; `world_report` (a simulator's) is folded into the summary.
+
+    loss_floor_wall_s: a sped-up simulation's lower bound on link-loss detection, in wall
+    seconds (see Link)."""
     missing = [a for a in plan.agents if a not in configs]
     if missing:
         return RunResult(False, refused=f"no agent config for {', '.join(missing)}")
     configs = {a: configs[a] for a in plan.agents}
-    links = open_links(configs, clock)
+    links = open_links(configs, clock, loss_floor_wall_s)
     files: dict[str, Path] = {}
     try:
         say(f"preflight: {len(configs)} vehicle(s)")

@@ -69,6 +69,8 @@ class Runner:
         self.error: ActionFailed | None = None
         self.ticks = 0
         self._program: Iterator | None = None
+        self.expect_mode: str | None = None      # the mode we fly in (OFFBOARD / GUIDED)
+        self._mode_seen = False
 
     # -- clock and log --------------------------------------------------------------------
     @property
@@ -108,6 +110,7 @@ class Runner:
             elapsed = self.t - self.ctx.board.started[self.current.id]
             raise self.fail(f"timed out after {elapsed:.1f} s (planned {planned:.1f} s, limit "
                             f"{action_timeout(self.current, self.cfg):.1f} s)")
+        self.check_mode()
         pos = self.position()
         if pos is not None:
             self.ctx.board.positions[self.id] = pos
@@ -122,6 +125,22 @@ class Runner:
 
     def send_setpoint(self) -> None:
         raise NotImplementedError
+
+    def take_control(self, mode: str | None) -> None:
+        """From now on the vehicle must stay in `mode` (None: no longer watched)."""
+        self.expect_mode = mode
+        self._mode_seen = False
+
+    def check_mode(self) -> None:
+        """Fail if the vehicle left the mode we fly in (its failsafe or a pilot took over)."""
+        if self.expect_mode is None:
+            return
+        mode = self.link.tel.mode
+        if mode == self.expect_mode:
+            self._mode_seen = True
+        elif self._mode_seen:
+            raise self.fail(f"the vehicle left {self.expect_mode} (now {mode}): its failsafe "
+                            "or a pilot took over — not fighting it")
 
     def program(self) -> Iterator:
         yield from self.prepare()

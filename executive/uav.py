@@ -182,6 +182,7 @@ class UavRunner(Runner):
             yield from self.await_command(link.mode_tracker(control, tout.command_s,
                                                             tout.command_retries),
                                           f"switching to {control}")
+            self.take_control(control)
             yield from self.arm()
             self.log("armed")
             yield from self.fly(self._above_here(altitude), "takeoff", sync=False)
@@ -190,6 +191,7 @@ class UavRunner(Runner):
             yield from self.await_command(link.mode_tracker(control, tout.command_s,
                                                             tout.command_retries),
                                           f"switching to {control}")
+            self.take_control(control)
             yield from self.arm()
             self.log("armed")
             rel = altitude - self.cfg.home[2]
@@ -306,6 +308,7 @@ class UavRunner(Runner):
 
     def land(self) -> Iterator:
         tout = self.cfg.timeouts
+        self.take_control(None)
         yield from self.await_command(self.link.mode_tracker("LAND", tout.command_s,
                                                              tout.command_retries), "landing")
         self.streaming = False

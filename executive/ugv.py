@@ -45,6 +45,7 @@ class UgvRunner(Runner):
         yield from self.await_command(self.link.mode_tracker(control, tout.command_s,
                                                              tout.command_retries),
                                       f"switching to {control}")
+        self.take_control(control)
         end = self.now + tout.arm_s
         while True:
             result = yield from self.poll_command(self.link.arm_tracker(True, tout.command_s,
@@ -131,6 +132,7 @@ class UgvRunner(Runner):
         yield from self.drive(Pose(h[0], h[1], math.radians(self.cfg.home_yaw_deg)))
         self.cmd = Command(0.0, 0.0)
         tout = self.cfg.timeouts
+        self.take_control(None)
         yield from self.await_command(self.link.mode_tracker("HOLD", tout.command_s,
                                                              tout.command_retries), "hold")
         self.streaming = False

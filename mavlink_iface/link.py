@@ -84,7 +84,8 @@ class Link:
 
     def __init__(self, name: str, url: str, system_id: int, clock: Clock, *,
                  flavour: str = "px4", vehicle: str = "uav", component_id: int = 1,
-                 heartbeat_timeout_s: float = 3.0, heartbeat_period_s: float = 1.0):
+                 heartbeat_timeout_s: float = 3.0, heartbeat_period_s: float = 1.0,
+                 loss_floor_wall_s: float = 0.0):
         self.name = name
         self.url = url
         self.system_id = system_id
@@ -94,6 +95,9 @@ class Link:
         self.vehicle = vehicle
         self.heartbeat_timeout_s = heartbeat_timeout_s
         self.heartbeat_period_s = heartbeat_period_s
+        # in a sped-up simulation 3 s of clock time can be a fraction of a wall second: a
+        # scheduling hiccup on a loaded machine must not count as a lost link
+        self.loss_floor_s = loss_floor_wall_s * float(getattr(clock, "speedup", 1.0))
         self._tel = Telemetry()
         self._lock = threading.Lock()
         self._send_lock = threading.Lock()
@@ -264,7 +268,7 @@ class Link:
         """A heartbeat arrived within the heartbeat timeout."""
         hb = self._tel.heartbeat_t
         now = self.clock.now() if now is None else now
-        return hb is not None and now - hb <= self.heartbeat_timeout_s
+        return hb is not None and now - hb <= max(self.heartbeat_timeout_s, self.loss_floor_s)
 
     def silence_s(self, now: float | None = None) -> float:
         hb = self._tel.heartbeat_t

@@ -361,3 +361,28 @@ def test_ctrl_c_holds_then_lands_every_vehicle_and_says_so():
     assert all(link.modes == ["HOLD", "LAND"] for link in links.values())
     assert "bringing every vehicle to a safe state: hold, then land" in said
     assert all("landed" in line for line in outcome.safe_state)
+
+
+class ModeWatchingRunner(TimedRunner):
+    def perform(self, action):
+        self.link.tel.mode = "OFFBOARD"
+        self.take_control("OFFBOARD")
+        yield from self.wait(2.0)
+        self.link.tel.mode = "HOLD"          # e.g. PX4's offboard-loss failsafe
+        yield from self.wait(5.0)
+
+
+def test_leaving_the_control_mode_is_a_clear_failure():
+    a1 = act("uav1", "GW", "B1", 0, 10)
+    plan = make_plan([a1])
+    clock = StepClock()
+    configs = {"uav1": cfg("uav1")}
+    links = {"uav1": FakeLink(clock)}
+
+    def factory(plan, configs, links, ctx):
+        return [ModeWatchingRunner(configs["uav1"], links["uav1"], plan.agents["uav1"]["actions"],
+                                   ctx)]
+
+    outcome = Executive(plan, configs, links, clock, ExecLog(), runner_factory=factory).run()
+    assert not outcome.ok
+    assert "uav1/GW/B1: the vehicle left OFFBOARD (now HOLD)" in outcome.failure
