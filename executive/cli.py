@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import argparse
 import sys
-import time
 from pathlib import Path
 
 from planner.fields import InputError, Problem
@@ -123,6 +122,3 @@ def cmd_demo(args: argparse.Namespace) -> int:
     return run_demo(args.mission, Path(args.output), speedup=args.speedup,
                     flavour=args.flavour, solver=args.solver, progress=not args.quiet,
                     say=_say)
-
-
-__all__ = ["register", "time"]

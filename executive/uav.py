@@ -15,7 +15,6 @@ from typing import Iterator
 from executive.runner import Runner
 from executive.trajectory import Limits, Motion, State, plan_motion
 from mavlink_iface import frames, modes
-from mavlink_iface.link import mav
 from mavlink_iface.telemetry import GRIPPER_HOLDING, IN_AIR, ON_GROUND, TAKEOFF
 from planner.plan import Action
 
@@ -326,6 +325,3 @@ class UavRunner(Runner):
 def _gripper_name(state) -> str:
     return {None: "nothing", 0: "open", 1: "closed on nothing", 2: "holding"}.get(state,
                                                                                str(state))
-
-
-__all__ = ["UavRunner", "mav"]

@@ -11,7 +11,6 @@ from pathlib import Path
 import pytest
 
 from executive.demo import fly_in_mock
-from planner.agent_config import Timeouts
 from sitl_mock import Faults
 
 SPEEDUP = 10.0
