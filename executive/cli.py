@@ -23,6 +23,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "the plan's mission name in configs/missions/)")
     p.add_argument("-o", "--output", default="mortar-run", metavar="DIR",
                    help="where the log, summary and charts go (default: mortar-run/)")
+    p.add_argument("--vehicle-clock", action="store_true",
+                   help="run the plan clock at the vehicles' rate (from their time_boot_ms), "
+                        "e.g. against a SITL running sped up")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.set_defaults(handler=cmd_run)
 
@@ -93,7 +96,7 @@ def _find_mission(plan, given: str | None):
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from executive.clock import WallClock
+    from executive.clock import VehicleClock, WallClock
     from executive.mission_run import fly_plan, print_summary
     from mortar.paths import AGENTS
     from planner.plan import read_plan
@@ -104,9 +107,11 @@ def cmd_run(args: argparse.Namespace) -> int:
     if mission is None:
         _say("note: mission file not found or changed since planning: geofence check off, "
              "brick heights 0.2 m")
-    result = fly_plan(plan, configs, WallClock(), Path(args.output),
+    clock = VehicleClock() if args.vehicle_clock else WallClock()
+    result = fly_plan(plan, configs, clock, Path(args.output),
                       fence_of(mission) if mission else None,
-                      heights_of(mission) if mission else None, _say, not args.quiet)
+                      heights_of(mission) if mission else None, _say, not args.quiet,
+                      loss_floor_wall_s=0.5 if args.vehicle_clock else 0.0)
     if result.refused:
         print(f"error: not started — {result.refused}", file=sys.stderr)
         return 2

@@ -64,6 +64,10 @@ def fly_plan(plan: Plan, configs: dict[str, AgentConfig], clock: Clock, out_dir:
         return RunResult(False, refused=f"no agent config for {', '.join(missing)}")
     configs = {a: configs[a] for a in plan.agents}
     links = open_links(configs, clock, loss_floor_wall_s)
+    if hasattr(clock, "attach") and links:
+        clock.attach(next(iter(links.values())))       # the plan clock follows the vehicles
+        if clock.settle():
+            say(f"plan clock follows the vehicles: {clock.rate:.2f}x wall time")
     files: dict[str, Path] = {}
     try:
         say(f"preflight: {len(configs)} vehicle(s)")

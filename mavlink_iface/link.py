@@ -97,7 +97,7 @@ class Link:
         self.heartbeat_period_s = heartbeat_period_s
         # in a sped-up simulation 3 s of clock time can be a fraction of a wall second: a
         # scheduling hiccup on a loaded machine must not count as a lost link
-        self.loss_floor_s = loss_floor_wall_s * float(getattr(clock, "speedup", 1.0))
+        self.loss_floor_wall_s = loss_floor_wall_s
         self._tel = Telemetry()
         self._lock = threading.Lock()
         self._send_lock = threading.Lock()
@@ -112,6 +112,7 @@ class Link:
         self.sent = 0
         self.received = 0
         self.rx_cpu_s = 0.0          # CPU seconds of the receive thread so far
+        self.boot_time: tuple[int, float] | None = None   # (vehicle time_boot_ms, wall) last seen
 
     # -- connection -------------------------------------------------------------------------
     def open(self) -> "Link":
@@ -216,10 +217,12 @@ class Link:
                 t.system_status = msg.system_status
                 t.mode = modes.mode_name(self.flavour, self.vehicle, msg.custom_mode)
             elif kind == "LOCAL_POSITION_NED":
+                self.boot_time = (msg.time_boot_ms, time.monotonic())
                 t.position_t = now
                 t.position_ned = (msg.x, msg.y, msg.z)
                 t.velocity_ned = (msg.vx, msg.vy, msg.vz)
             elif kind == "ATTITUDE":
+                self.boot_time = (msg.time_boot_ms, time.monotonic())
                 t.attitude_t = now
                 t.yaw_ned = msg.yaw
             elif kind == "EXTENDED_SYS_STATE":
@@ -268,7 +271,8 @@ class Link:
         """A heartbeat arrived within the heartbeat timeout."""
         hb = self._tel.heartbeat_t
         now = self.clock.now() if now is None else now
-        return hb is not None and now - hb <= max(self.heartbeat_timeout_s, self.loss_floor_s)
+        floor = self.loss_floor_wall_s * float(getattr(self.clock, "speedup", 1.0))
+        return hb is not None and now - hb <= max(self.heartbeat_timeout_s, floor)
 
     def silence_s(self, now: float | None = None) -> float:
         hb = self._tel.heartbeat_t

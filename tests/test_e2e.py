@@ -5,6 +5,7 @@ a gripper that closes on nothing, a vehicle dying mid-run."""
 from __future__ import annotations
 
 import json
+import re
 from dataclasses import replace
 from pathlib import Path
 
@@ -157,3 +158,35 @@ def test_an_action_overrunning_its_timeout_fails_clearly(mission, plan):
     failure = result.outcome.failure
     assert "timed out after" in failure and "(planned" in failure
     assert result.summary.failure == failure
+
+
+def test_mortar_run_flies_a_sped_up_sitl_by_the_vehicles_clock(mission, plan, tmp_path, capsys):
+    """The field command, against the mock running at 10x as a separate 'SITL'."""
+    from mortar.cli import main
+    from planner.plan import write_plan
+    from sitl_mock import Simulation
+
+    sim = Simulation.from_mission(mission, speedup=SPEEDUP, ports={a.id: 0 for a in mission.agents})
+    with sim:
+        ports = {c.agent: c.port for c in sim.connections()}
+        agents = tmp_path / "agents"
+        agents.mkdir()
+        for src in sorted(AGENTS.glob("*.yaml")):
+            agent = src.stem
+            if agent not in ports:
+                continue
+            text = src.read_text()
+            for line in text.splitlines():
+                if "url:" in line:
+                    text = text.replace(line, f"  url: udpout://127.0.0.1:{ports[agent]}")
+            (agents / src.name).write_text(text)
+        write_plan(plan, tmp_path / "plan.json")
+        code = main(["run", str(tmp_path / "plan.json"), "--agents", str(agents),
+                     "--vehicle-clock", "-o", str(tmp_path / "out"), "--quiet"])
+        report = sim.world_report()
+    out = capsys.readouterr().out
+    assert code == 0, out
+    rate = re.search(r"plan clock follows the vehicles: ([0-9.]+)x", out)
+    assert rate and 9.0 <= float(rate.group(1)) <= 11.0, out
+    assert "bricks placed: 11/11" in out
+    assert report.ok

@@ -386,3 +386,25 @@ def test_leaving_the_control_mode_is_a_clear_failure():
     outcome = Executive(plan, configs, links, clock, ExecLog(), runner_factory=factory).run()
     assert not outcome.ok
     assert "uav1/GW/B1: the vehicle left OFFBOARD (now HOLD)" in outcome.failure
+
+
+def test_vehicle_clock_runs_at_the_vehicles_rate_and_stays_continuous(monkeypatch):
+    import executive.clock as clk
+
+    wall = [100.0]
+    monkeypatch.setattr(clk.time, "monotonic", lambda: wall[0])
+
+    class Vehicle:
+        boot_time = None
+
+    v = Vehicle()
+    c = clk.VehicleClock()
+    c.attach(v)
+    readings = []
+    for k in range(60):                       # the vehicle's clock runs 5x the wall
+        wall[0] = 100.0 + 0.1 * k
+        v.boot_time = (int(5000 * 0.1 * k), wall[0])
+        readings.append(c.now())
+    assert c.rate == pytest.approx(5.0, rel=1e-3)
+    assert all(b >= a for a, b in zip(readings, readings[1:]))
+    assert readings[-1] - readings[-11] == pytest.approx(5.0, rel=1e-3)   # 1 wall s = 5 s
