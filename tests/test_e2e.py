@@ -190,3 +190,35 @@ def test_mortar_run_flies_a_sped_up_sitl_by_the_vehicles_clock(mission, plan, tm
     assert rate and 9.0 <= float(rate.group(1)) <= 11.0, out
     assert "bricks placed: 11/11" in out
     assert report.ok
+
+
+def _ugv_mission(tmp_path):
+    """paper_mission1's field with a two-brick wall and only the UGV in the team."""
+    import re as _re
+
+    from planner.mission import load_mission
+
+    text = (AGENTS.parent / "missions" / "paper_mission1.yaml").read_text()
+    text = text.split("# Why the paper")[0].replace("name: paper_mission1", "name: ugv_only")
+    text = _re.sub(r"  layers:.*?\nteam:", "  layers:\n    - [green, red]\nteam:", text,
+                   flags=_re.S)
+    text = _re.sub(r"team:\n(  - .*\n)+",
+                   f"team:\n  - {{id: ugv1, type: ugv, config: {AGENTS / 'ugv1.yaml'}}}\n", text)
+    path = tmp_path / "ugv_only.yaml"
+    path.write_text(text)
+    return load_mission(path)
+
+
+@pytest.mark.parametrize("flavour", ["px4", "ardupilot"])
+def test_the_ugv_drives_by_body_velocity_and_places_with_its_arm(tmp_path, flavour):
+    from planner.solvers import plan_mission
+
+    mission = _ugv_mission(tmp_path)
+    plan = plan_mission(mission, "exact")[0]
+    assert [a.action for a in plan.agents["ugv1"]["actions"]] == ["GP", "PU", "GW", "PD"] * 2
+    result = fly_in_mock(mission, plan, tmp_path / "out", SPEEDUP, flavour, progress=False,
+                         say=quiet)
+    assert result.ok, result.summary.failure
+    wall = result.summary.wall
+    assert wall["ok"] and all(s["error_m"] <= 0.02 for s in wall["slots"])
+    assert all(list(s["placed_by"]) == ["ugv1"] for s in wall["slots"])

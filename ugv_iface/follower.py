@@ -49,8 +49,8 @@ def arm_pose(target_xy: tuple[float, float], yaw: float, arm_offset: tuple[float
 
 
 class PathFollower:
-    def __init__(self, goal: Pose, limits: DriveLimits, tol_m: float = 0.02,
-                 tol_yaw: float = 0.01):
+    def __init__(self, goal: Pose, limits: DriveLimits, tol_m: float = 0.008,
+                 tol_yaw: float = 0.004):
         self.goal = goal
         self.lim = limits
         self.tol_m = tol_m
