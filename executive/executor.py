@@ -83,6 +83,10 @@ class Executive:
                     except ActionFailed as exc:
                         failure = exc
                         break
+                    except Exception as exc:  # noqa: BLE001 - any fault must end in a safe state
+                        failure = ActionFailed(r.id, r.current.id if r.current else "",
+                                               f"internal error: {exc!r}")
+                        break
                     late = now - r.next_tick
                     r.next_tick += r.period
                     if r.next_tick < now - 2 * r.period:     # we fell behind: do not burst

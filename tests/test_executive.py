@@ -408,3 +408,24 @@ def test_vehicle_clock_runs_at_the_vehicles_rate_and_stays_continuous(monkeypatc
     assert c.rate == pytest.approx(5.0, rel=1e-3)
     assert all(b >= a for a, b in zip(readings, readings[1:]))
     assert readings[-1] - readings[-11] == pytest.approx(5.0, rel=1e-3)   # 1 wall s = 5 s
+
+
+class BuggyRunner(TimedRunner):
+    def perform(self, action):
+        yield from self.wait(1.0)
+        raise ZeroDivisionError("division by zero")
+
+
+def test_an_unexpected_error_still_ends_in_the_safe_state():
+    a1 = act("uav1", "GW", "B1", 0, 10)
+    plan = make_plan([a1])
+    clock = StepClock()
+    configs = {"uav1": cfg("uav1")}
+    links = {"uav1": FakeLink(clock)}
+
+    def factory(plan, configs, links, ctx):
+        return [BuggyRunner(configs["uav1"], links["uav1"], plan.agents["uav1"]["actions"], ctx)]
+
+    outcome = Executive(plan, configs, links, clock, ExecLog(), runner_factory=factory).run()
+    assert not outcome.ok and "internal error: ZeroDivisionError" in outcome.failure
+    assert links["uav1"].modes[:1] == ["HOLD"]
