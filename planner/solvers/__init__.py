@@ -59,8 +59,9 @@ def plan_mission(mission: Mission, name: str = "gpgp",
                  problem: Problem | None = None) -> tuple[Plan, SolveResult]:
     """Solve a mission with one engine and return the plan (and the raw result)."""
     problem = problem or derive_problem(mission)
+    module = engine(name)             # imported before the clock starts: time the solve only
     started = time.perf_counter()
-    result = solve(problem, name, options)
+    result = module.solve(problem, options)
     elapsed = time.perf_counter() - started
     solver = {"name": name, "variant": options.variant, "seed": options.seed, **result.info}
     return build_plan(mission, problem, result.schedule, solver, elapsed), result
