@@ -273,7 +273,7 @@ def markdown(rows: list[Measurement], command: str, exact_limit: float, elapsed_
         lines += ["", f"### Criteria {_crit(crit)}", "",
                   "| bricks | agents | " + " | ".join(f"{lb} time" for lb in labels)
                   + " | " + " | ".join(f"{lb} F" for lb in labels)
-                  + " | exact status (proven gap) |",
+                  + " | CP-SAT status (proven gap) |",
                   "|---|---|" + "---|" * (2 * len(labels) + 1)]
         for n in sorted({r.bricks for r in rs}):
             for a in sorted({r.agents for r in rs}):
@@ -282,13 +282,8 @@ def markdown(rows: list[Measurement], command: str, exact_limit: float, elapsed_
                     continue
                 times = [_t(cell.get(lb)) for lb in labels]
                 fs = [_f(cell.get(lb)) for lb in labels]
-                ex = cell.get("exact") or cell.get("cpsat-cold")
-                status = "–"
-                if ex and not ex.error:
-                    status = ("OPTIMAL" if ex.proven_optimal
-                              else f"{ex.status} (≤ {pct(ex.proven_gap)})")
-                elif ex:
-                    status = "error"
+                status = " / ".join(f"{lb}: {_status(cell[lb])}" for lb in ("exact", "cpsat-cold")
+                                    if lb in cell) or "–"
                 lines.append(f"| {n} | {a} | " + " | ".join(times) + " | " + " | ".join(fs)
                              + f" | {status} |")
         lines += ["", "Memory (peak RSS of the solving process / Python peak by tracemalloc):",
@@ -343,6 +338,36 @@ def target_lines(rs: list[Measurement]) -> list[str]:
                        f"{('yes' if good else 'NO') if best else '–'} |")
     if not any_cell:
         return ["Scale target: no gpgp run at 100/200 bricks with 6/10 agents in this run."]
+    return out
+
+
+def _status(r: Measurement) -> str:
+    if r.error:
+        return "error"
+    return "OPTIMAL" if r.proven_optimal else f"{r.status} (≤ {pct(r.proven_gap)})"
+
+
+def read_csv(path: str | Path) -> list[Measurement]:
+    """Measurements back from a scaling CSV (to re-render the report)."""
+    import csv
+    from dataclasses import fields
+
+    kinds = {f.name: f.type for f in fields(Measurement)}
+    out = []
+    with open(path, newline="", encoding="utf-8") as f:
+        for row in csv.DictReader(f):
+            values = {}
+            for k, v in row.items():
+                t = kinds[k]
+                if t == "int":
+                    values[k] = int(v)
+                elif t == "float":
+                    values[k] = float(v) if v != "" else math.nan
+                elif t == "bool":
+                    values[k] = v == "True"
+                else:
+                    values[k] = v
+            out.append(Measurement(**values))
     return out
 
 
