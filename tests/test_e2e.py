@@ -222,3 +222,18 @@ def test_the_ugv_drives_by_body_velocity_and_places_with_its_arm(tmp_path, flavo
     wall = result.summary.wall
     assert wall["ok"] and all(s["error_m"] <= 0.02 for s in wall["slots"])
     assert all(list(s["placed_by"]) == ["ugv1"] for s in wall["slots"])
+
+
+def test_ack_only_grasp_confirmation_trusts_the_ack_and_the_wall_check_catches_it(mission, plan):
+    # a vehicle without a grasp sensor: the executive cannot see that every grab closes on
+    # nothing, so it flies the whole plan; the world report is what says the wall is wrong
+    configs = {a.id: replace(a, gripper=replace(a.gripper, confirm="ack")) for a in mission.agents}
+    result = fly_in_mock(mission, plan, None, SPEEDUP, faults=Faults(gripper_failure_p=1.0),
+                         progress=False, say=quiet, configs=configs)
+    assert result.outcome.ok and not result.outcome.failure, result.outcome.failure
+    assert not result.ok
+    wall = result.summary.wall
+    assert not wall["ok"]
+    assert sorted(wall["missing"]) == sorted(plan.bricks)
+    # the executive's own count believes every PD worked: only the world knows better
+    assert result.summary.bricks_placed_count == len(plan.bricks)
