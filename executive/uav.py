@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 from typing import Iterator
 
-from executive.runner import Runner
+from executive.runner import Runner, action_timeout
 from executive.trajectory import Limits, Motion, State, plan_motion
 from mavlink_iface import frames, modes
 from mavlink_iface.telemetry import GRIPPER_HOLDING, IN_AIR, ON_GROUND, TAKEOFF
@@ -121,8 +121,18 @@ class UavRunner(Runner):
         board = self.ctx.board
         if not board.claim(self.id, xy, self.brick):
             self.log("wait", f"for airspace at ({xy[0]:.1f}, {xy[1]:.1f})")
+            since = self.now
+            # waiting for another vehicle is a dependency, not this action overrunning: it
+            # has its own limit and does not eat into the action's timeout
+            limit = (action_timeout(self.current, self.cfg) if self.current
+                     else self.cfg.timeouts.action_margin_s)
             while not board.claim(self.id, xy, self.brick):
+                if self.now - since > limit:
+                    raise self.fail(f"waited {self.now - since:.1f} s for airspace at "
+                                    f"({xy[0]:.1f}, {xy[1]:.1f}) (limit {limit:.1f} s)")
                 yield from self.idle()
+            if self.deadline is not None:
+                self.deadline += self.now - since
 
     def free(self) -> None:
         self.ctx.board.free(self.id)

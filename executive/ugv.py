@@ -114,13 +114,20 @@ class UgvRunner(Runner):
         yield from self.await_command(self.link.gripper_tracker(grab, g.instance, tout.command_s,
                                                                 tout.command_retries),
                                       f"arm gripper {what}")
+        # the arm's cycle is what the plan's PU/PD duration models: allow that much, and more
+        planned = max(0.0, a.end_s - a.start_s)
         if g.confirm == "gripper_state":
             want = GRIPPER_HOLDING if grab else GRIPPER_OPEN
-            end = self.now + GRIP_WAIT_S
+            end = self.now + planned + GRIP_WAIT_S
             while self.link.tel.gripper != want:
                 if self.now > end:
                     raise self.fail(f"{'grasp' if grab else 'release'} not confirmed: arm "
-                                    f"gripper reports {self.link.tel.gripper}")
+                                    f"gripper reports {self.link.tel.gripper} after "
+                                    f"{planned + GRIP_WAIT_S:g} s")
+                yield
+        else:                        # no grasp sensor: give the arm its planned time
+            end = self.now + planned
+            while self.now < end:
                 yield
         self.log(what, a.brick)
 
