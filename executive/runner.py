@@ -14,10 +14,13 @@ from typing import Iterator
 
 from executive.events import Board
 from executive.log import ExecLog
-from mavlink_iface import frames
+from mavlink_iface import frames, modes
 from mavlink_iface.link import CommandResult, CommandTracker, Link
 from planner.agent_config import AgentConfig
 from planner.plan import Action
+
+STREAM_BEFORE_OFFBOARD_S = 1.2   # s of setpoints streamed before switching to offboard
+ARM_RETRY_S = 1.0                # s between arming attempts while the vehicle is not ready
 
 
 class ActionFailed(Exception):
@@ -211,6 +214,26 @@ class Runner:
         while not r.complete:
             yield
         return r
+
+    def control_and_arm(self) -> Iterator:
+        """Switch to the flavour's control mode (OFFBOARD / GUIDED), watch that it stays,
+        and arm, retrying while the vehicle says it is not ready (up to timeouts.arm_s)."""
+        tout = self.cfg.timeouts
+        control = modes.control_mode(self.cfg.autopilot)
+        yield from self.await_command(self.link.mode_tracker(control, tout.command_s,
+                                                             tout.command_retries),
+                                      f"switching to {control}")
+        self.take_control(control)
+        end = self.now + tout.arm_s
+        while True:
+            tracker = self.link.arm_tracker(True, tout.command_s, tout.command_retries)
+            result = yield from self.poll_command(tracker)
+            if result.ok:
+                break
+            if result.status == "unknown" or self.now + ARM_RETRY_S > end:
+                raise self.fail(f"arming refused — {result.describe()}")
+            yield from self.wait(ARM_RETRY_S)
+        self.log("armed")
 
     def await_command(self, tracker: CommandTracker, what: str) -> Iterator:
         """Poll a command (streaming goes on) until it is accepted/confirmed, or fail."""

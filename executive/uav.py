@@ -12,9 +12,9 @@ from __future__ import annotations
 import math
 from typing import Iterator
 
-from executive.runner import Runner, action_timeout
+from executive.runner import STREAM_BEFORE_OFFBOARD_S, Runner, action_timeout
 from executive.trajectory import Limits, Motion, State, plan_motion
-from mavlink_iface import frames, modes
+from mavlink_iface import frames
 from mavlink_iface.telemetry import GRIPPER_HOLDING, IN_AIR, ON_GROUND, TAKEOFF
 from planner.plan import Action
 
@@ -24,8 +24,6 @@ SETTLE_SPEED = 0.08        # m/s
 PLACE_CLEARANCE_M = 0.01   # brick bottom above its support when released
 GRASP_WAIT_S = 3.0         # for the gripper to report holding
 TAKEOFF_TOL_M = 0.3
-STREAM_BEFORE_OFFBOARD_S = 1.2
-ARM_RETRY_S = 1.0
 
 
 class UavRunner(Runner):
@@ -182,27 +180,16 @@ class UavRunner(Runner):
 
     def take_off(self, altitude: float) -> Iterator:
         link, tout = self.link, self.cfg.timeouts
-        control = modes.control_mode(self.flavour)
         if self.flavour == "px4":
             self.start_stream()
             self.hover_here()
             while self.now - self.stream_since < STREAM_BEFORE_OFFBOARD_S:
                 yield
-            yield from self.await_command(link.mode_tracker(control, tout.command_s,
-                                                            tout.command_retries),
-                                          f"switching to {control}")
-            self.take_control(control)
-            yield from self.arm()
-            self.log("armed")
+            yield from self.control_and_arm()
             yield from self.fly(self._above_here(altitude), "takeoff", sync=False)
         else:
             self.streaming = False
-            yield from self.await_command(link.mode_tracker(control, tout.command_s,
-                                                            tout.command_retries),
-                                          f"switching to {control}")
-            self.take_control(control)
-            yield from self.arm()
-            self.log("armed")
+            yield from self.control_and_arm()
             rel = altitude - self.cfg.home[2]
             yield from self.await_command(link.takeoff_tracker(rel, tout.command_s,
                                                                tout.command_retries), "take-off")
@@ -223,19 +210,6 @@ class UavRunner(Runner):
     def _above_here(self, z: float):
         p = self.sp.pos
         return (p[0], p[1], z)
-
-    def arm(self) -> Iterator:
-        """Arm, retrying while the vehicle says it is not ready (up to timeouts.arm_s)."""
-        tout = self.cfg.timeouts
-        end = self.now + tout.arm_s
-        while True:
-            tracker = self.link.arm_tracker(True, tout.command_s, tout.command_retries)
-            result = yield from self.poll_command(tracker)
-            if result.ok:
-                return
-            if result.status == "unknown" or self.now + ARM_RETRY_S > end:
-                raise self.fail(f"arming refused — {result.describe()}")
-            yield from self.wait(ARM_RETRY_S)
 
     def go_to_pile(self, a: Action) -> Iterator:
         alt = self.cruise(a)

@@ -6,14 +6,12 @@ from __future__ import annotations
 import math
 from typing import Iterator
 
-from executive.runner import Runner
-from mavlink_iface import modes
+from executive.runner import STREAM_BEFORE_OFFBOARD_S, Runner
 from mavlink_iface.telemetry import GRIPPER_HOLDING, GRIPPER_OPEN
 from planner.plan import Action
 from ugv_iface.follower import Command, DriveLimits, PathFollower, Pose, arm_pose
 
 GRIP_WAIT_S = 3.0
-STREAM_BEFORE_OFFBOARD_S = 1.2
 
 
 class UgvRunner(Runner):
@@ -35,27 +33,12 @@ class UgvRunner(Runner):
     def prepare(self) -> Iterator:
         if not self.actions:
             return
-        tout = self.cfg.timeouts
         self.cmd = Command(0.0, 0.0)
         self.streaming = True
         start = self.now
         while self.now - start < STREAM_BEFORE_OFFBOARD_S:
             yield
-        control = modes.control_mode(self.cfg.autopilot)
-        yield from self.await_command(self.link.mode_tracker(control, tout.command_s,
-                                                             tout.command_retries),
-                                      f"switching to {control}")
-        self.take_control(control)
-        end = self.now + tout.arm_s
-        while True:
-            result = yield from self.poll_command(self.link.arm_tracker(True, tout.command_s,
-                                                                       tout.command_retries))
-            if result.ok:
-                break
-            if result.status == "unknown" or self.now + 1.0 > end:
-                raise self.fail(f"arming refused — {result.describe()}")
-            yield from self.wait(1.0)
-        self.log("armed")
+        yield from self.control_and_arm()
         self.armed = True
 
     def perform(self, a: Action) -> Iterator:
