@@ -63,24 +63,30 @@ class Evaluator:
         """End times of every brick's actions (the hot loop of every heuristic)."""
         free = [0.0] * self.n_agents
         ends: list[tuple[float, float, float, float]] = []
-        preds = self.preds
         for k, o in enumerate(choice):
-            agents = self.option_agents[k][o]
-            d = self.option_durations[k][o]
-            pk = preds[k]
-            t = max(free[a] for a in agents)
-            out = []
-            for action in range(4):
-                for i, ai, delay in pk[action]:
-                    e = ends[i][ai] + delay
-                    if e > t:
-                        t = e
-                t += d[action]
-                out.append(t)
-            ends.append((out[0], out[1], out[2], out[3]))
-            for a in agents:
-                free[a] = t
+            ends.append(self.advance(k, o, free, ends))
         return ends
+
+    def advance(self, k: int, o: int, free: list[float],
+                ends: Sequence[tuple[float, float, float, float]]
+                ) -> tuple[float, float, float, float]:
+        """End times of brick k's four actions with option o, given the end times of the
+        bricks before it and when each agent is free (`free` is updated in place)."""
+        agents = self.option_agents[k][o]
+        d = self.option_durations[k][o]
+        pk = self.preds[k]
+        t = max(free[a] for a in agents)
+        out = [0.0, 0.0, 0.0, 0.0]
+        for action in range(4):
+            for i, ai, delay in pk[action]:
+                e = ends[i][ai] + delay
+                if e > t:
+                    t = e
+            t += d[action]
+            out[action] = t
+        for a in agents:
+            free[a] = t
+        return (out[0], out[1], out[2], out[3])
 
     def timeline(self, choice: Sequence[int]) -> Timeline:
         ends = self.ends(choice)

@@ -57,7 +57,7 @@ class Search:
         for k, o in enumerate(self.choice):
             self.free_before.append(tuple(free))
             self.max_before.append(mk)
-            e = self._step(k, o, free, self.ends)
+            e = self.ev.advance(k, o, free, self.ends)
             self.ends.append(e)
             if e[3] > mk:
                 mk = e[3]
@@ -95,24 +95,6 @@ class Search:
         busy = self.busy
         return self.load_sq + sum((busy[a] + d) ** 2 - busy[a] ** 2 for a, d in delta.items())
 
-    def _step(self, k: int, o: int, free: list[float], ends: list) -> tuple[float, float, float, float]:
-        ev = self.ev
-        agents = ev.option_agents[k][o]
-        d = ev.option_durations[k][o]
-        pk = ev.preds[k]
-        t = max(free[a] for a in agents)
-        out = [0.0, 0.0, 0.0, 0.0]
-        for action in range(4):
-            for i, ai, delay in pk[action]:
-                e = ends[i][ai] + delay
-                if e > t:
-                    t = e
-            t += d[action]
-            out[action] = t
-        for a in agents:
-            free[a] = t
-        return (out[0], out[1], out[2], out[3])
-
     # ---------------------------------------------------------------- changes
     def try_change(self, changes: dict[int, int]) -> Scored:
         """F and key of the current allocation with `changes` (brick index -> option)."""
@@ -133,7 +115,7 @@ class Search:
         span = self.span
         for k in range(k0, self.n):
             o = changes.get(k, choice[k])
-            e = self._step(k, o, free, ends)
+            e = self.ev.advance(k, o, free, ends)
             ends.append(e)
             if e[3] > mk:
                 mk = e[3]
@@ -180,11 +162,11 @@ def eft_market(ev: Evaluator, allowed: Allowed | None = None,
         per = {}
         for o in allowed[k]:
             f = list(free)
-            per[o] = s._step(k, o, f, ends)[3]
+            per[o] = s.ev.advance(k, o, f, ends)[3]
         best = min(allowed[k], key=lambda o: (per[o], o))
         choice.append(best)
         finish.append(per)
-        ends.append(s._step(k, best, free, ends))
+        ends.append(s.ev.advance(k, best, free, ends))
     return choice, finish
 
 
@@ -205,7 +187,7 @@ def auction(ev: Evaluator, tie_weight: float = 0.0, improve_passes: int = 1,
         best = None
         for o in allowed[k]:
             f = list(free)
-            e = s._step(k, o, f, ends)
+            e = s.ev.advance(k, o, f, ends)
             bid = ev.wq * ev.option_quality[k][o] - ev.wc * ev.option_cost[k][o] \
                 - ev.wd * (max(mk, e[3]) - mk)
             rank = (-bid, e[3], o)
@@ -213,7 +195,7 @@ def auction(ev: Evaluator, tie_weight: float = 0.0, improve_passes: int = 1,
                 best = (rank, o)
         o = best[1]
         choice.append(o)
-        e = s._step(k, o, free, ends)
+        e = s.ev.advance(k, o, free, ends)
         ends.append(e)
         mk = max(mk, e[3])
     search = Search(ev, choice, tie_weight, balance_weight)
