@@ -3,7 +3,7 @@ structures and on the wall domain."""
 
 import pytest
 
-from planner.domain import build_structure, method_label, slot_resource
+from planner.domain import build_structure, slot_resource
 from planner.taems import qaf, resources
 from planner.taems.model import (Method, Outcome, Relation, Resource, ResourceLink, Structure,
                                  Task, point, sequence_relations, with_sequences)

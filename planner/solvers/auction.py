@@ -160,7 +160,6 @@ class Auction:
         b = self.problem.bricks[brick]
         opt = b.options[option]
         t = self.stn.t
-        bid = b.id
         into_new: dict[Node, list[tuple[int, float]]] = {}
         lower = [0.0] * END
         for src, k, w in self.entries(brick):

@@ -49,12 +49,12 @@ def violations(structure: Structure, times: Times) -> list[str]:
     for link in structure.resource_links:
         if link.kind == "limits":
             limited.setdefault(link.to, []).append(link.frm)
+    changes = _changes(structure, times)
     by_start: dict[str, list[tuple[str, float]]] = {}
-    for _t, phase, who, resource, delta in _changes(structure, times):
+    for _t, phase, who, resource, delta in changes:
         if phase == 1:
             by_start.setdefault(who, []).append((resource, delta))
-    events = [(t, 0, who, resource, delta)
-              for t, phase, who, resource, delta in _changes(structure, times) if phase == 0]
+    events = [c for c in changes if c[1] == 0]
     events += [(times[m][0], 1, m, "", 0.0) for m in times if m in limited or m in by_start]
     events.sort(key=lambda e: (e[0], e[1], e[2]))
     current = {label: r.state for label, r in structure.resources.items()}
