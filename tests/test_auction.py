@@ -3,30 +3,20 @@
 from __future__ import annotations
 
 import dataclasses
-import itertools
 from pathlib import Path
 
 import pytest
 
 from bench import missions as gen
+from bench.table1 import CRITERIA
+from conftest import exhaustive_optimum
 from planner.check import check_plan
 from planner.mission import load_mission
 from planner.problem import derive_problem
 from planner.solvers import SolveOptions, SolverError, plan_mission, solve
 from planner.solvers.auction import STN, Auction, run_auction
-from planner.timing import Evaluator
 
 MISSIONS = sorted((Path(__file__).resolve().parent.parent / "configs" / "missions").glob("*.yaml"))
-CRITERIA = [(0.5, 0.35, 0.15), (0.35, 0.15, 0.5), (1.0, 0.0, 0.0), (0.0, 1.0, 0.0),
-            (0.0, 0.0, 1.0)]
-
-
-def exhaustive_optimum(problem) -> float:
-    ev = Evaluator(problem)
-    return max(ev.score(c) for c in itertools.product(*(range(len(b.options))
-                                                        for b in problem.bricks)))
-
-
 def _orange_pairs(plan) -> list[list[str]]:
     return [b["agents"] for b in plan.bricks.values() if b["colour"] == "orange"]
 

@@ -7,28 +7,19 @@ so the best score over all option choices is the true optimum of a tiny mission.
 from __future__ import annotations
 
 import dataclasses
-import itertools
 import math
 
 import pytest
 
 from bench import missions as gen
+from bench.table1 import CRITERIA
+from conftest import all_choices, exhaustive_optimum
 from planner.check import check_plan
 from planner.fields import InputError
 from planner.problem import derive_problem
 from planner.solvers import SolveOptions, SolverError, plan_mission, solve
 from planner.solvers import exact
 from planner.timing import Evaluator
-
-CRITERIA = [(0.5, 0.35, 0.15), (0.35, 0.15, 0.5), (1.0, 0.0, 0.0), (0.0, 1.0, 0.0),
-            (0.0, 0.0, 1.0)]
-
-
-def exhaustive_optimum(problem) -> float:
-    ev = Evaluator(problem)
-    return max(ev.score(c) for c in itertools.product(*(range(len(b.options))
-                                                        for b in problem.bricks)))
-
 
 def tiny(seed: int, bricks: int = 6, uavs: int = 2, ugvs: int = 1):
     return gen.load(gen.generate(gen.MissionSpec(seed=seed, bricks=bricks, layers=2, uavs=uavs,
@@ -80,7 +71,7 @@ def test_integer_scaling_orders_plans_as_f_does():
     ev = Evaluator(problem)
     sc = exact.scaling(problem)
     assert sc.tolerance <= len(problem.bricks) * 1e-9
-    for choice in itertools.product(*(range(len(b.options)) for b in problem.bricks)):
+    for choice in all_choices(problem):
         _q, makespan, _c = ev.totals(choice)
         value = sum(sc.option_coef[k][o] for k, o in enumerate(choice)) \
             - sc.makespan_coef * exact.ms(makespan)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import pytest
 
+from bench.table1 import CRITERIA
 from conftest import MISSIONS
 from planner.check import check_plan
 from planner.gpgp.agent import PlanningAgent
@@ -17,7 +18,6 @@ from planner.solvers import SolveOptions, SolverError, plan_mission, solve
 from planner.timing import Evaluator
 
 SHIPPED = ("paper_mission1", "paper_mission2", "mbzirc2020")
-CRITERIA = ((0.5, 0.35, 0.15), (0.35, 0.15, 0.5), (1, 0, 0), (0, 1, 0), (0, 0, 1))
 
 
 def random_missions(count: int, seed: int = 7, **spec):
