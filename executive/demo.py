@@ -41,6 +41,7 @@ def fly_in_mock(mission, plan, out_dir: Path | None, speedup: float = 5.0,
     agent configs (default: the mission's); unreachable: agents whose link is pointed at a
     port nobody answers on (a vehicle that is off)."""
     from sitl_mock import Simulation
+    from sitl_mock.link import unused_udp_port
 
     configs = dict(configs or {a.id: a for a in mission.agents})
     if flavour:
@@ -50,23 +51,13 @@ def fly_in_mock(mission, plan, out_dir: Path | None, speedup: float = 5.0,
     with sim:
         for c in sim.connections():
             if c.agent in configs:
-                port = _unused_port() if c.agent in unreachable else c.port
+                port = unused_udp_port() if c.agent in unreachable else c.port
                 configs[c.agent] = replace(configs[c.agent], url=f"udpout://{c.host}:{port}")
 
         def report() -> dict:
             return sim.world_report().to_dict()
         return fly_plan(plan, configs, sim.clock, out_dir, fence_of(mission), heights_of(mission),
                         say, progress, report, loss_floor_wall_s=LOSS_FLOOR_WALL_S)
-
-
-def _unused_port() -> int:
-    import socket
-
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port
 
 
 def run_demo(mission_path: str | None, out_dir: Path, speedup: float = 5.0,

@@ -20,6 +20,13 @@ from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
 PEER_EXPIRY_S = 30.0   # wall seconds of silence after which a peer is forgotten
 
 
+def unused_udp_port(host: str = "127.0.0.1") -> int:
+    """A UDP port nothing is bound to right now (the OS picks it)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind((host, 0))
+        return s.getsockname()[1]
+
+
 class Endpoint:
     """A bound UDP socket with its peers and a MAVLink parser."""
 

@@ -5,7 +5,6 @@ arming retried while not ready, mode encodings of both flavours, link loss."""
 from __future__ import annotations
 
 import os
-import socket
 import threading
 import time
 
@@ -16,6 +15,7 @@ os.environ["MAVLINK20"] = "1"
 from mavlink_iface import modes  # noqa: E402
 from mavlink_iface.link import Link, LinkError, mav  # noqa: E402
 from pymavlink import mavutil  # noqa: E402
+from sitl_mock.link import unused_udp_port  # noqa: E402
 
 SYS = 7
 
@@ -33,13 +33,6 @@ class FastClock:
     def sleep(self, s: float) -> None:
         time.sleep(max(0.0, s) / self.speedup)
 
-
-def free_port() -> int:
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port
 
 
 class FakeVehicle:
@@ -101,7 +94,7 @@ def peer():
     made = []
 
     def make(script=None, heartbeat_hz=20.0):
-        port = free_port()
+        port = unused_udp_port()
         v = FakeVehicle(port, script, heartbeat_hz)
         link = Link("fake", f"udpout://127.0.0.1:{port}", SYS, FastClock(10.0)).open()
         made.append((v, link))
@@ -198,7 +191,7 @@ def test_link_loss_after_three_seconds_without_heartbeat(peer):
 
 
 def test_connect_names_the_vehicle_when_nothing_answers():
-    link = Link("uav9", f"udpout://127.0.0.1:{free_port()}", 9, FastClock(20.0)).open()
+    link = Link("uav9", f"udpout://127.0.0.1:{unused_udp_port()}", 9, FastClock(20.0)).open()
     try:
         with pytest.raises(LinkError, match="uav9: no heartbeat from system 9"):
             link.connect(2.0)

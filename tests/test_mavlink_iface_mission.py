@@ -11,6 +11,7 @@ import pytest
 from mavlink_iface.link import Link, LinkError, mav
 from mavlink_iface.mission import MissionItem, download, upload, upload_verified
 from sitl_mock import Faults, Simulation
+from sitl_mock.link import unused_udp_port
 
 
 def _items(n: int = 4) -> list[MissionItem]:
@@ -59,11 +60,7 @@ def test_lost_mission_acks_are_recovered_by_resending(sim_link):
 
 
 def test_upload_to_a_silent_vehicle_fails_with_its_name(mission1):
-    import socket
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
+    port = unused_udp_port()
 
     class Fast:
         t0 = time.monotonic()

@@ -5,7 +5,6 @@ requests and intervals, the PX4 offboard and ArduPilot guided rules."""
 from __future__ import annotations
 
 import math
-import socket
 import struct
 import time
 
@@ -13,19 +12,13 @@ import pytest
 
 from sitl_mock import Faults, Simulation
 from sitl_mock.client import Client
+from sitl_mock.link import unused_udp_port
 
 PX4_HOLD = 4 << 16 | 3 << 24
 PX4_OFFBOARD = 6 << 16
 MASK_POS_YAW = 2552
 MASK_VEL = 3527
 
-
-def free_port() -> int:
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port
 
 
 def make_sim(mission, flavour=None, ready=0.5, ports=None, **faults):
@@ -120,7 +113,7 @@ def test_every_command_is_acknowledged(px4):
 
 
 def test_messages_for_another_system_are_ignored(mission1):
-    shared = free_port()
+    shared = unused_udp_port()
     ports = {a.id: 0 for a in mission1.agents}
     ports["uav1"] = ports["uav2"] = shared
     with make_sim(mission1, ports=ports) as sim:
