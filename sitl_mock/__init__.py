@@ -6,7 +6,17 @@ import os
 os.environ["MAVLINK20"] = "1"   # before anything imports pymavlink
 
 from sitl_mock.faults import Faults  # noqa: E402
-from sitl_mock.simulation import Connection, Simulation  # noqa: E402
-from sitl_mock.world import WorldReport  # noqa: E402
 
 __all__ = ["Simulation", "Faults", "Connection", "WorldReport"]
+
+
+def __getattr__(name: str):
+    """Import the simulation (pymavlink and all) only when it is used, so that merely
+    registering `mortar sitl` does not slow every `mortar` command."""
+    if name in ("Simulation", "Connection"):
+        from sitl_mock import simulation
+        return getattr(simulation, name)
+    if name == "WorldReport":
+        from sitl_mock.world import WorldReport
+        return WorldReport
+    raise AttributeError(f"module 'sitl_mock' has no attribute {name!r}")
