@@ -71,6 +71,7 @@ class AgentConfig:
     home_yaw_deg: float = 0.0
     setpoint_rate_hz: float = 20.0
     battery_min_pct: float = 30.0
+    radius_m: float = 0.5                 # body radius (props or chassis), for zones/collisions
     timeouts: Timeouts = field(default_factory=Timeouts)
     gripper: Gripper = field(default_factory=Gripper)
     arm: Arm | None = None
@@ -145,6 +146,7 @@ def parse_agent_config(data: object, problems: list[Problem], file: str = "") ->
     home_yaw = r.number("home_yaw_deg", 0.0)
     rate = r.number("setpoint_rate_hz", 20.0, minimum=2.0, maximum=100.0)
     battery_min = r.number("battery_min_pct", 30.0, minimum=0.0, maximum=100.0)
+    radius = r.number("radius_m", 0.5 if kind != "ugv" else 0.6, positive=True)
 
     t = r.mapping("timeouts")
     timeouts = Timeouts(
@@ -183,7 +185,7 @@ def parse_agent_config(data: object, problems: list[Problem], file: str = "") ->
         autopilot=autopilot, speed=speed, v_max=v_max, a_max=a_max, j_max=j_max,
         vz_max=vz_max, yaw_rate_max=yaw_rate, cruise_altitude=cruise, cost_per_s=cost,
         home=home, home_yaw_deg=home_yaw, setpoint_rate_hz=rate, battery_min_pct=battery_min,
-        timeouts=timeouts, gripper=gripper, arm=arm, path=file,
+        radius_m=radius, timeouts=timeouts, gripper=gripper, arm=arm, path=file,
     )
 
 

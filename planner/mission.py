@@ -92,6 +92,17 @@ class Timing:
 
 
 @dataclass(frozen=True)
+class ZoneSettings:
+    """Where robots can get in each other's way (planner/zones.py; docs/mission-format.md).
+
+    None means "derive the default": margin from nothing (0.3 m), the wall section length
+    from min_separation_m and the largest vehicle radius of the team."""
+
+    margin_m: float = 0.3                 # how far a centre may stray from its work point
+    wall_section_m: float | None = None   # along-wall length of one wall zone
+
+
+@dataclass(frozen=True)
 class Mission:
     name: str
     path: str
@@ -104,6 +115,8 @@ class Mission:
     agents: tuple[AgentConfig, ...]
     criteria: Criteria
     timing: Timing
+    min_separation_m: float = 1.5         # least distance between any two vehicles' centres
+    zones: ZoneSettings = ZoneSettings()
 
     def agent(self, agent_id: str) -> AgentConfig:
         for a in self.agents:
@@ -302,6 +315,13 @@ def _check_geometry(m: Mission, problems: list[Problem], file: str) -> None:
         if a.type == "uav" and a.cruise_altitude > arena.ceiling:
             problems.append(Problem(f"team[{m.agents.index(a)}]", f"cruise altitude of {a.id} "
                                     f"({a.cruise_altitude:g} m) is above the arena ceiling", file))
+    cruise = sorted((a.cruise_altitude, a.id) for a in m.agents if a.type == "uav")
+    for (h1, a1), (h2, a2) in zip(cruise, cruise[1:]):
+        if h2 - h1 < m.min_separation_m - 1e-9:
+            problems.append(Problem("team", f"cruise altitudes of {a1} ({h1:g} m) and {a2} "
+                                    f"({h2:g} m) are less than min_separation_m "
+                                    f"({m.min_separation_m:g} m) apart: UAVs in transit would "
+                                    "not be kept apart", file))
     by_type: dict[str, list[AgentConfig]] = {}
     for a in m.agents:
         by_type.setdefault(a.type, []).append(a)
@@ -384,11 +404,19 @@ def parse_mission(data: object, path: Path, text: bytes) -> Mission:
                     t.number("grab_s", Timing.grab_s, minimum=0.0),
                     t.number("release_s", Timing.release_s, minimum=0.0))
     t.finish()
+    min_sep = r.number("min_separation_m", 1.5, positive=True)
+    z = r.mapping("zones")
+    section = z.raw("wall_section_m")
+    zones = ZoneSettings(z.number("margin_m", ZoneSettings.margin_m, minimum=0.0),
+                         None if section is None else
+                         z.number("wall_section_m", None, positive=True))
+    z.finish()
     r.finish()
 
     mission = Mission(name=name, path=file, sha256=hashlib.sha256(text).hexdigest(),
                       origin=origin, arena=arena, bricks=bricks, piles=piles, wall=wall,
-                      agents=agents, criteria=criteria, timing=timing)
+                      agents=agents, criteria=criteria, timing=timing,
+                      min_separation_m=min_sep, zones=zones)
     structural = ("format", "arena", "bricks", "piles", "wall")
     broken = any(p.path.split(".")[0].split("[")[0] in structural or not p.path for p in problems)
     if not broken and all(math.isfinite(v) for v in (*wall.origin, *xs, *ys)):
