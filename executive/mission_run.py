@@ -32,12 +32,22 @@ class RunResult:
 
 def open_links(configs: dict[str, AgentConfig], clock: Clock, loss_floor_wall_s: float = 0.0
                ) -> dict[str, Link]:
+    """One open link per agent; an agent config with a `signing` section gets a signed link
+    (its key is read here: a missing or bad key raises SigningError before anything opens)."""
+    from mavlink_iface.signing import SigningError, link_signing
+
+    signing = {}
+    for aid, cfg in configs.items():
+        try:
+            signing[aid] = link_signing(cfg.signing)
+        except SigningError as exc:
+            raise SigningError(f"{aid}: {exc}") from None
     links = {}
     for aid, cfg in configs.items():
         links[aid] = Link(aid, cfg.url, cfg.system_id, clock, flavour=cfg.autopilot,
                           vehicle=cfg.type, component_id=cfg.component_id,
                           heartbeat_timeout_s=cfg.timeouts.heartbeat_s,
-                          loss_floor_wall_s=loss_floor_wall_s).open()
+                          loss_floor_wall_s=loss_floor_wall_s, signing=signing[aid]).open()
     return links
 
 
@@ -63,7 +73,11 @@ def fly_plan(plan: Plan, configs: dict[str, AgentConfig], clock: Clock, out_dir:
     if missing:
         return RunResult(False, refused=f"no agent config for {', '.join(missing)}")
     configs = {a: configs[a] for a in plan.agents}
-    links = open_links(configs, clock, loss_floor_wall_s)
+    from mavlink_iface.signing import SigningError
+    try:
+        links = open_links(configs, clock, loss_floor_wall_s)
+    except SigningError as exc:
+        return RunResult(False, refused=f"signing key of {exc}")
     if hasattr(clock, "attach") and links:
         clock.attach(next(iter(links.values())))       # the plan clock follows the vehicles
         if clock.settle():

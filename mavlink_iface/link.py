@@ -85,8 +85,9 @@ class Link:
     def __init__(self, name: str, url: str, system_id: int, clock: Clock, *,
                  flavour: str = "px4", vehicle: str = "uav", component_id: int = 1,
                  heartbeat_timeout_s: float = 3.0, heartbeat_period_s: float = 1.0,
-                 loss_floor_wall_s: float = 0.0):
+                 loss_floor_wall_s: float = 0.0, signing=None):
         self.name = name
+        self.signing = signing       # mavlink_iface.signing.LinkSigning, or None: unsigned
         self.url = url
         self.system_id = system_id
         self.component_id = component_id
@@ -121,6 +122,8 @@ class Link:
                                                 source_component=GCS_COMPONENT,
                                                 autoreconnect=True)
         self._conn.mav.robust_parsing = True
+        if self.signing is not None:
+            self.signing.install(self._conn)
         self._thread = threading.Thread(target=self._rx_loop, name=f"link-{self.name}",
                                         daemon=True)
         self._thread.start()
@@ -160,7 +163,14 @@ class Link:
         if not self.wait_heartbeat(timeout_s):
             raise LinkError(f"{self.name}: no heartbeat from system {self.system_id} at "
                             f"{self.url} within {timeout_s:g} s — is the vehicle on and the "
-                            "link right?")
+                            "link right?" + self.signing_hint())
+
+    def signing_hint(self) -> str:
+        """Why nothing arrives, if signing refused it ("" otherwise)."""
+        if self.signing is None or not self.signing.refused():
+            return ""
+        return (f" (signing refused {self.signing.describe_refused()} message(s): the vehicle "
+                "does not sign with our key — provision it with `mortar keys provision`)")
 
     # -- receiving --------------------------------------------------------------------------
     def _rx_loop(self) -> None:
@@ -200,7 +210,7 @@ class Link:
         if msg.get_srcSystem() != self.system_id:
             return
         kind = msg.get_type()
-        if kind == "BAD_DATA":
+        if kind == "BAD_DATA" or (self.signing is not None and not self.signing.accept(msg)):
             return
         self.received += 1
         t = self._tel

@@ -52,6 +52,26 @@ class Arm:
 
 
 @dataclass(frozen=True)
+class Signing:
+    """MAVLink 2 signing of one vehicle's link: where the 32-byte secret comes from (a key
+    file, relative to the config file, or an environment variable; never the YAML itself),
+    whether unsigned traffic from the vehicle is refused, and this end's link id."""
+
+    key_file: str = ""                    # as written in the YAML
+    key_env: str = ""
+    required: bool = True
+    link_id: int = 0
+    base_dir: str = ""                    # the config file's directory (for key_file)
+
+    @property
+    def key_path(self) -> Path | None:
+        if not self.key_file:
+            return None
+        p = Path(self.key_file).expanduser()
+        return p if p.is_absolute() or not self.base_dir else Path(self.base_dir) / p
+
+
+@dataclass(frozen=True)
 class AgentConfig:
     id: str
     type: str
@@ -76,6 +96,7 @@ class AgentConfig:
     gripper: Gripper = field(default_factory=Gripper)
     arm: Arm | None = None
     path: str = ""
+    signing: Signing | None = None        # None: the link is not signed
 
     @property
     def port(self) -> int | None:
@@ -108,6 +129,41 @@ def _read_url(r: Reader) -> str:
         if not parsed.hostname or port is None:
             r.error("url", f"'{url}' needs a host and a port, e.g. udpout://127.0.0.1:14541")
     return url
+
+
+KEY_LITERAL = re.compile(r"^(?:[0-9a-fA-F]{2}[:\s]?){32}$|^[A-Za-z0-9+/]{43}=$")
+
+
+def _read_signing(r: Reader, file: str) -> Signing | None:
+    """The `signing:` section: key_file or key_env (exactly one), required, link_id."""
+    if not r.has("signing"):
+        return None
+    s = r.mapping("signing")
+    key_file = s.string("key_file", "")
+    key_env = s.string("key_env", "")
+    for name in ("key", "secret", "secret_key"):
+        if s.has(name):
+            s.raw(name)
+            s.error(name, "the key itself must not be in the config file: put it in a file "
+                          "(key_file, made by `mortar keys new`) or an environment variable "
+                          "(key_env)")
+    for name, value in (("key_file", key_file), ("key_env", key_env)):
+        if value and KEY_LITERAL.match(value.strip()):
+            s.error(name, "this looks like a key, not a file name or variable name: the key "
+                          "itself must not be in the config file")
+    if key_env and not re.match(r"^[A-Za-z_][A-Za-z0-9_]*$", key_env):
+        s.error("key_env", f"'{key_env}' is not an environment variable name")
+    if bool(key_file) == bool(key_env) and not any(s.has(n) for n in ("key", "secret",
+                                                                      "secret_key")):
+        s.error("", "needs exactly one of key_file (a path) or key_env (a variable name)")
+    required = s.raw("required", True)
+    if not isinstance(required, bool):
+        s.error("required", f"expected true or false, got {required!r}")
+        required = True
+    link_id = s.integer("link_id", 0, minimum=0, maximum=255)
+    s.finish()
+    return Signing(key_file, key_env, required, link_id,
+                   str(Path(file).parent) if file else "")
 
 
 def parse_agent_config(data: object, problems: list[Problem], file: str = "") -> AgentConfig:
@@ -179,6 +235,7 @@ def parse_agent_config(data: object, problems: list[Problem], file: str = "") ->
         arm = Arm(reach_height=a.number("reach_height", required=True, positive=True),
                   offset=a.vector("offset", 2, (0.0, 1.0)))
         a.finish()
+    signing = _read_signing(r, file)
     r.finish()
     return AgentConfig(
         id=agent_id, type=kind, url=url, system_id=system_id, component_id=component_id,
@@ -186,6 +243,7 @@ def parse_agent_config(data: object, problems: list[Problem], file: str = "") ->
         vz_max=vz_max, yaw_rate_max=yaw_rate, cruise_altitude=cruise, cost_per_s=cost,
         home=home, home_yaw_deg=home_yaw, setpoint_rate_hz=rate, battery_min_pct=battery_min,
         radius_m=radius, timeouts=timeouts, gripper=gripper, arm=arm, path=file,
+        signing=signing,
     )
 
 

@@ -55,6 +55,15 @@ def register(sub) -> None:
     f.add_argument("--arm-ready-after", type=float, metavar="S",
                    help="arming is refused before simulated time S (default 2)")
     f.add_argument("--seed", type=int, help="random seed of the faults")
+    g = p.add_argument_group("MAVLink 2 signing (docs/security.md)")
+    g.add_argument("--signing", choices=("off", "permissive", "required"), default="off",
+                   help="off (default): no signing support; required: a vehicle with a key "
+                        "refuses unsigned, wrongly signed and replayed messages; permissive: "
+                        "accepts unsigned ones")
+    g.add_argument("--signing-key", metavar="FILE|configs", default=None,
+                   help="preload this key file on every vehicle, or 'configs': each vehicle "
+                        "the key its agent config names (default: no key until `mortar keys "
+                        "provision`)")
     p.set_defaults(handler=run)
 
 
@@ -80,6 +89,30 @@ def faults_from_args(args):
     return replace(faults, **changes) if changes else faults
 
 
+def signing_from_args(args, mission):
+    """The SimSigning of --signing / --signing-key (ValueError names a bad key)."""
+    from mavlink_iface.signing import SigningError, load_key, parse_key
+    from sitl_mock.signing import SimSigning
+
+    if args.signing == "off":
+        if args.signing_key:
+            raise ValueError("--signing-key needs --signing required or permissive")
+        return SimSigning()
+    keys = {}
+    try:
+        if args.signing_key == "configs":
+            keys = {a.id: load_key(a.signing) for a in mission.agents if a.signing is not None}
+        elif args.signing_key:
+            with open(args.signing_key, "rb") as fh:
+                key = parse_key(fh.read(), f"key file {args.signing_key}")
+            keys = {a.id: key for a in mission.agents}
+    except SigningError as exc:
+        raise ValueError(str(exc)) from None
+    except OSError as exc:
+        raise ValueError(f"{args.signing_key}: {exc.strerror}") from None
+    return SimSigning(args.signing, keys)
+
+
 def run(args) -> int:
     from planner.mission import load_mission
     from sitl_mock.simulation import Simulation
@@ -90,10 +123,16 @@ def run(args) -> int:
     except (ValueError, OSError) as exc:
         print(f"error: faults: {exc}", file=sys.stderr)
         return 1
+    try:
+        signing = signing_from_args(args, mission)
+    except ValueError as exc:
+        print(f"error: signing: {exc}", file=sys.stderr)
+        return 1
     ports = {a.id: (a.port or 0) + args.port_offset for a in mission.agents}
     try:
         sim = Simulation.from_mission(mission, speedup=args.speedup, flavour=args.flavour,
-                                      faults=faults, host=args.host, ports=ports)
+                                      faults=faults, host=args.host, ports=ports,
+                                      signing=signing)
     except OSError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1
@@ -104,8 +143,11 @@ def run(args) -> int:
         print(f"mortar sitl: {mission.name}, {len(sim.vehicles)} vehicles, speed-up "
               f"{args.speedup:g}x  (Ctrl-C to stop)")
         for c in sim.connections():
+            sign = "" if signing.mode == "off" else \
+                f"  signing {signing.mode}, " + ("key loaded" if c.agent in signing.keys
+                                                else "no key yet")
             print(f"  {c.agent:<8} {c.kind} sysid {c.system_id:<3} {c.flavour:<9} "
-                  f"connect: {c.url}")
+                  f"connect: {c.url}{sign}")
         sys.stdout.flush()
         while not stop.is_set():
             if args.duration is not None and sim.clock.now() >= args.duration:

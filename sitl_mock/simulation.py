@@ -15,6 +15,7 @@ from sitl_mock.clock import SimClock
 from sitl_mock.faults import Faults
 from sitl_mock.frames import DEFAULT_ORIGIN, Geo
 from sitl_mock.link import Endpoint
+from sitl_mock.signing import VehicleSigning
 from sitl_mock.vehicle import Vehicle
 from sitl_mock.world import World, WorldReport
 
@@ -43,7 +44,7 @@ class Simulation:
 
     def __init__(self, mission: Mission, speedup: float = 10.0, flavour: str | None = None,
                  faults: Faults | None = None, host: str = "127.0.0.1",
-                 ports: dict[str, int] | None = None):
+                 ports: dict[str, int] | None = None, signing=None):
         self.mission = mission
         self.faults = faults or Faults()
         self.clock = SimClock(speedup)
@@ -78,6 +79,9 @@ class Simulation:
                 v = Vehicle(cfg, flavour or cfg.autopilot, self.clock, self.world, self.faults,
                             ep, self.geo)
                 v.world_changed = self._gripper_changed
+                if signing is not None and signing.mode != "off":
+                    v.signing = VehicleSigning(signing.mode, signing.keys.get(cfg.id), v.mav)
+                    self.world.signing[cfg.id] = v.signing.counts
                 self.vehicles[cfg.id] = v
                 self._by_endpoint[ep.port].append(v)
         except Exception:
@@ -87,10 +91,10 @@ class Simulation:
     @classmethod
     def from_mission(cls, mission: Mission, speedup: float = 10.0, flavour: str | None = None,
                      faults: Faults | None = None, host: str = "127.0.0.1",
-                     ports: dict[str, int] | None = None) -> "Simulation":
+                     ports: dict[str, int] | None = None, signing=None) -> "Simulation":
         """All vehicles of the mission's team; flavour None = each agent config's autopilot;
-        ports overrides agent ports (0 = any free port)."""
-        return cls(mission, speedup, flavour, faults, host, ports)
+        ports overrides agent ports (0 = any free port); signing: a sitl_mock.signing.SimSigning."""
+        return cls(mission, speedup, flavour, faults, host, ports, signing)
 
     # --- lifecycle -----------------------------------------------------------------------
     def start(self) -> "Simulation":

@@ -9,7 +9,7 @@ import math
 import time
 
 from planner.agent_config import AgentConfig
-from sitl_mock import telemetry
+from sitl_mock import fence, telemetry
 from sitl_mock.faults import Faults
 from sitl_mock.flavours import MAV_TYPE_GROUND_ROVER, MAV_TYPE_QUADROTOR, Flavour, Mode, flavour_for
 from sitl_mock.frames import Geo, LocalFrame, vec_ned, yaw_ned
@@ -19,6 +19,7 @@ from sitl_mock.mission_runner import COMPLETE, MissionRunner
 from sitl_mock.multicopter import Limits, Multicopter, Target
 from sitl_mock.params import ParamStore, default_params
 from sitl_mock.rover import Rover
+from sitl_mock.signing import VehicleSigning
 from sitl_mock.streams import StreamTable
 
 log = logging.getLogger(__name__)
@@ -64,8 +65,10 @@ class Vehicle:
                                                      config.yaw_rate_max * 1.25))
         self.mav = mavlink.MAVLink(endpoint, srcSystem=self.system_id,
                                    srcComponent=self.component_id)
-        self.params = ParamStore(default_params(self.flavour.name, self.kind, self.system_id),
-                                 self.flavour.name)
+        self.params = ParamStore(default_params(self.flavour.name, self.kind, self.system_id)
+                                 + fence.fence_params(self.flavour.name), self.flavour.name)
+        self.signing = VehicleSigning("off", None, self.mav)    # the Simulation sets it
+        self.fence = fence.FenceMonitor(world.mission.arena)
         self.mission = MissionProtocol(self.mav, self.send, self._mission_stored, self.flavour.name,
                                        home_item=self._home_item)
         self.runner = MissionRunner(self)
@@ -217,10 +220,14 @@ class Vehicle:
     def _handle(self, m) -> None:
         if not self.alive or m.get_srcSystem() == self.system_id:
             return
-        if not self.addressed_to_me(m):
+        if not self.addressed_to_me(m) or not self.signing.accept(m):
             return
         kind = m.get_type()
-        if kind in ("COMMAND_LONG", "COMMAND_INT"):
+        if kind == "SETUP_SIGNING":
+            text = self.signing.setup(m, self.armed)
+            if text:
+                self.status_text(text, 5)
+        elif kind in ("COMMAND_LONG", "COMMAND_INT"):
             self._command(m)
         elif kind in ("SET_POSITION_TARGET_LOCAL_NED", "SET_POSITION_TARGET_GLOBAL_INT"):
             self._setpoint(m)
@@ -666,6 +673,7 @@ class Vehicle:
         self.dyn.step(dt, target, self.armed)
         self.battery_pct = max(0.0, self.battery_pct - self._drain_rate() * dt)
         self._failsafes(t)
+        self.fence.step(self, t)
 
     def _failsafes(self, t: float) -> None:
         if self.battery_pct < 20.0 and not self._low_warned:

@@ -99,6 +99,8 @@ class WorldReport:
     pair_min_separation: dict[str, float]
     tolerance_m: float
     ok: bool
+    fence_breaches: list[dict] = field(default_factory=list)   # vehicle, t, position, ...
+    signing: dict[str, dict[str, int]] = field(default_factory=dict)  # agent -> counts
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -117,6 +119,8 @@ class World:
         self.min_separation: float | None = None
         self.pair_min: dict[str, float] = {}
         self.events: list[tuple[float, str, str]] = []   # (t, kind, text)
+        self.fence_breaches: list[dict] = []              # filled by sitl_mock.fence
+        self.signing: dict[str, dict[str, int]] = {}      # agent -> sitl_mock.signing counts
         for colour, count in sorted(geometry.brick_counts(mission).items()):
             bt = mission.bricks[colour]
             yaw = math.radians(mission.piles[colour].heading_deg)
@@ -351,4 +355,5 @@ class World:
         return WorldReport(slots, missing, extra, dropped,
                            None if self.min_separation is None else round(self.min_separation, 3),
                            {k: round(v, 3) for k, v in sorted(self.pair_min.items())},
-                           PLACE_TOL, ok)
+                           PLACE_TOL, ok, [dict(b) for b in self.fence_breaches],
+                           {a: dict(c) for a, c in sorted(self.signing.items())})
