@@ -60,6 +60,16 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="markdown file whose scaling section is rewritten (default: print only)")
     s.set_defaults(handler=cmd_scaling)
 
+    g = bsub.add_parser("signing", help="MAVLink 2 signing: command outcomes and CPU cost",
+                        description="Arm, take-off, mode and mission start against a signing "
+                                    "mock from signed, unsigned, wrongly keyed and replaying "
+                                    "clients; and the executive's CPU for 4 links at 20 Hz, "
+                                    "signed against unsigned, in one run.")
+    g.add_argument("--seconds", type=float, default=20.0, metavar="S",
+                   help="wall seconds per CPU phase (default 20)")
+    g.add_argument("--rounds", type=int, default=3, help="unsigned/signed phase pairs (default 3)")
+    g.set_defaults(handler=lambda a: __import__("bench.signing").signing.run(a.seconds, a.rounds))
+
 
 def _ints(text: str, flag: str) -> list[int]:
     try:

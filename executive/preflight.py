@@ -57,7 +57,8 @@ def check_vehicle(cfg: AgentConfig, link: Link, clock: Clock, actions: list[Acti
     if not link.wait_heartbeat(t.connect_s):
         out.append(Check(cfg.id, "heartbeat", False,
                          f"no heartbeat from system {cfg.system_id} at {cfg.url} within "
-                         f"{t.connect_s:g} s: is the vehicle on and the link right?"))
+                         f"{t.connect_s:g} s: is the vehicle on and the link right?"
+                         + link.signing_hint()))
         return out
     tel = link.tel
     out.append(Check(cfg.id, "heartbeat", True, f"system {cfg.system_id}, mode {tel.mode}"))
