@@ -100,13 +100,18 @@ def fly_plan(plan: Plan, configs: dict[str, AgentConfig], clock: Clock, out_dir:
             files["log"] = log_path
         say("all preflight checks passed: executing the plan")
         executive = Executive(plan, configs, links, clock, log, brick_heights, say)
+        executive.ctx.fence = fence                    # the runners' setpoint geofence
         outcome = executive.run()
         log.close()
         wall = world_report() if world_report else None
         summary = summarise(plan, log.records, outcome.failure, wall)
         if out_dir:
             files.update(write_outputs(plan, summary, out_dir, outcome))
-        ok = outcome.ok and summary.ok and (wall is None or bool(wall.get("ok")))
+        breaches = (wall or {}).get("fence_breaches") or []
+        for b in breaches:
+            say(f"GEOFENCE BREACH: {b['vehicle']} at t = {b['t']:.1f} s at {tuple(b['position'])}"
+                f", {b['outside']}; the vehicle's action: {b['action']}")
+        ok = outcome.ok and summary.ok and (wall is None or bool(wall.get("ok"))) and not breaches
         return RunResult(ok, checks, "", outcome, summary, files)
     finally:
         for link in links.values():

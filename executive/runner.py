@@ -41,6 +41,7 @@ class Context:
     configs: dict[str, AgentConfig]
     brick_heights: dict[str, float] = field(default_factory=dict)   # colour -> m
     t0: float = 0.0                                                  # clock time of plan t=0
+    fence: object | None = None      # executive.preflight.Fence: setpoints stay inside it
 
     def height(self, colour: str) -> float:
         return self.brick_heights.get(colour, 0.2)
@@ -143,7 +144,12 @@ class Runner:
             self._mode_seen = True
         elif self._mode_seen:
             raise self.fail(f"the vehicle left {self.expect_mode} (now {mode}): its failsafe "
-                            "or a pilot took over — not fighting it")
+                            "or a pilot took over — not fighting it" + self.vehicle_says())
+
+    def vehicle_says(self, within_s: float = 5.0) -> str:
+        """The vehicle's latest STATUSTEXT of the last seconds (why it changed mode)."""
+        texts = [txt for t, txt in list(self.link.tel.status_texts) if t >= self.now - within_s]
+        return f"; the vehicle says: '{texts[-1]}'" if texts else ""
 
     def program(self) -> Iterator:
         yield from self.prepare()

@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 from typing import Iterator
 
+from executive import geofence
 from executive.runner import STREAM_BEFORE_OFFBOARD_S, Runner, action_timeout
 from executive.trajectory import Limits, Motion, State, plan_motion
 from mavlink_iface import frames
@@ -40,10 +41,10 @@ class UavRunner(Runner):
     def send_setpoint(self) -> None:
         if self.sp is None:
             return
-        h = self.cfg.home
-        self.link.send_position_target(frames.enu_to_ned(self.sp.pos, h),
-                                       frames.enu_vec_to_ned(self.sp.vel),
-                                       frames.enu_vec_to_ned(self.sp.acc),
+        h, sp = self.cfg.home, geofence.guard_setpoint(self, self.sp)
+        self.link.send_position_target(frames.enu_to_ned(sp.pos, h),
+                                       frames.enu_vec_to_ned(sp.vel),
+                                       frames.enu_vec_to_ned(sp.acc),
                                        frames.yaw_enu_to_ned(self.sp_yaw))
 
     def start_stream(self) -> None:

@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 from typing import Iterator
 
+from executive import geofence
 from executive.runner import STREAM_BEFORE_OFFBOARD_S, Runner
 from mavlink_iface.telemetry import GRIPPER_HOLDING, GRIPPER_OPEN
 from planner.plan import Action
@@ -24,7 +25,8 @@ class UgvRunner(Runner):
 
     def send_setpoint(self) -> None:
         # ENU yaw rate (counter-clockwise) -> NED yaw rate (clockwise)
-        self.link.send_body_velocity(self.cmd.forward, -self.cmd.yaw_rate)
+        self.link.send_body_velocity(geofence.guard_forward(self, self.cmd.forward),
+                                     -self.cmd.yaw_rate)
 
     def pose(self) -> Pose | None:
         p = self.position()
