@@ -26,3 +26,9 @@ timeouts:
 gripper:
   offset: [0.0, 0.0, -0.3]     # gripping point below the vehicle origin
   confirm: gripper_state       # gripper_state (vehicle reports grasp) or ack
+# MAVLink 2 signing (docs/security.md), off here so the demo runs without keys. To sign:
+# `mortar keys new --agents configs/agents`, `mortar keys provision --agents configs/agents`.
+# signing:
+#   key_file: keys/uav1.key      # relative to this file, mode 0600; or key_env: MORTAR_KEY_UAV1
+#   required: true              # refuse unsigned messages from the vehicle (RADIO_STATUS excepted)
+#   link_id: 0                  # this end's link id (distinct per ground link to the vehicle)

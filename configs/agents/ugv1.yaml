@@ -23,3 +23,9 @@ gripper:
 arm:
   reach_height: 0.6            # highest slot top the arm can place a brick at, m
   offset: [0.0, 1.0]           # where the arm holds a brick: 1 m to the vehicle's left
+# MAVLink 2 signing (docs/security.md), off here so the demo runs without keys. To sign:
+# `mortar keys new --agents configs/agents`, `mortar keys provision --agents configs/agents`.
+# signing:
+#   key_file: keys/ugv1.key      # relative to this file, mode 0600; or key_env: MORTAR_KEY_UGV1
+#   required: true              # refuse unsigned messages from the vehicle (RADIO_STATUS excepted)
+#   link_id: 0                  # this end's link id (distinct per ground link to the vehicle)
