@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import os
 import stat
+from pathlib import Path
 
 import pytest
 
@@ -149,3 +150,34 @@ def test_the_mock_counts_what_it_refused(outcomes):
     assert counts["bad_signature"] >= len(COMMANDS)
     assert counts["unsigned"] >= len(COMMANDS)
     assert counts["unsigned_accepted"] == 0
+
+
+# --- command line errors ---------------------------------------------------------------------
+def test_sitl_signing_flags_are_checked(tmp_path, capsys):
+    from mortar.cli import main
+
+    mission = str(Path(__file__).resolve().parent.parent / "configs" / "missions"
+                  / "paper_mission1.yaml")
+    bad = tmp_path / "bad.key"
+    bad.write_text("not a key\n")
+    assert main(["sitl", mission, "--signing", "required", "--signing-key", str(bad),
+                 "--duration", "0"]) == 1
+    assert "signing: key file" in capsys.readouterr().err
+    assert main(["sitl", mission, "--signing-key", str(bad), "--duration", "0"]) == 1
+    assert "needs --signing required or permissive" in capsys.readouterr().err
+
+
+def test_provision_names_a_vehicle_that_does_not_answer(tmp_path, capsys):
+    from mortar.cli import main
+    from sitl_mock.link import unused_udp_port
+
+    agents = tmp_path / "agents"
+    agents.mkdir()
+    text = (Path(__file__).resolve().parent.parent / "configs" / "agents" / "uav1.yaml").read_text()
+    text = text.replace("udpout://127.0.0.1:14541", f"udpout://127.0.0.1:{unused_udp_port()}")
+    (agents / "uav1.yaml").write_text(text + "signing:\n  key_file: uav1.key\n")
+    assert main(["keys", "provision", "--agents", str(agents)]) == 1
+    assert "uav1.key not found" in capsys.readouterr().err
+    assert main(["keys", "new", "--agents", str(agents)]) == 0
+    assert main(["keys", "provision", "--agents", str(agents), "--timeout", "1"]) == 1
+    assert "error: uav1: no heartbeat from system 1" in capsys.readouterr().err
