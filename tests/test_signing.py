@@ -181,3 +181,37 @@ def test_provision_names_a_vehicle_that_does_not_answer(tmp_path, capsys):
     assert main(["keys", "new", "--agents", str(agents)]) == 0
     assert main(["keys", "provision", "--agents", str(agents), "--timeout", "1"]) == 1
     assert "error: uav1: no heartbeat from system 1" in capsys.readouterr().err
+
+
+def test_the_mock_accepts_unsigned_radio_status_only():
+    from sitl_mock.signing import VehicleSigning
+
+    key = os.urandom(32)
+    vmav = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    vehicle = VehicleSigning("required", key, vmav)
+    gcs = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
+    rx = mavlink.MAVLink(None)
+    radio = rx.parse_buffer(gcs.radio_status_encode(1, 1, 1, 1, 1, 0, 0).pack(gcs))[0]
+    arm = rx.parse_buffer(gcs.command_long_encode(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0).pack(gcs))[0]
+    assert vehicle.accept(radio) and not vehicle.accept(arm)
+    assert vehicle.counts["unsigned_accepted"] == 1 and vehicle.counts["unsigned"] == 1
+    loose = VehicleSigning("permissive", key, vmav)
+    assert loose.accept(arm) and loose.counts["unsigned_accepted"] == 1
+    keyless = VehicleSigning("required", None, vmav)       # not provisioned: accepts all
+    assert keyless.accept(arm) and not keyless.active
+
+
+def test_a_signed_link_to_an_unsigned_vehicle_says_why_it_hears_nothing(mission1):
+    from executive.clock import WallClock
+    from mavlink_iface.link import Link, LinkError
+    from sitl_mock import Simulation
+
+    with Simulation.from_mission(mission1, speedup=5.0,
+                                 ports={a.id: 0 for a in mission1.agents}) as sim:
+        c = next(c for c in sim.connections() if c.agent == "uav1")
+        link = Link("uav1", c.url, c.system_id, WallClock(),
+                    signing=LinkSigning(os.urandom(32), required=True))
+        with pytest.raises(LinkError, match=r"signing refused \d+ unsigned message"):
+            link.connect(2.0)
+        link.close()
+        assert link.signing.counts["unsigned"] > 0 and link.received == 0
