@@ -254,7 +254,7 @@ def cpu_cost(seconds: float = 20.0, rounds: int = 3, mission: str | None = None)
 def format_cpu(r: dict) -> str:
     u, s = r["unsigned"], r["signed"]
     return "\n".join([
-        f"| links | CPU s | wall s | CPU % of a core | messages sent | received |",
+        "| links | CPU s | wall s | CPU % of a core | messages sent | received |",
         "|---|---|---|---|---|---|",
         f"| unsigned | {u['cpu_s']:.2f} | {u['wall_s']:.0f} | {100 * u['cpu_s'] / u['wall_s']:.1f} "
         f"| {u['sent']} | {u['received']} |",
