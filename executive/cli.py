@@ -56,17 +56,27 @@ def _say(text: str) -> None:
 def load_agents(directory: Path) -> dict:
     from planner.agent_config import load_agent_config
 
+    from planner.fields import FILE_EXIT_CODE
+
     problems: list[Problem] = []
     configs = {}
+    if not directory.is_dir():
+        raise InputError([Problem("", "not a directory of agent configs", str(directory))],
+                         FILE_EXIT_CODE)
     files = sorted(directory.glob("*.yaml")) + sorted(directory.glob("*.yml"))
     if not files:
-        raise InputError([Problem("", "no agent configs (*.yaml) here", str(directory))])
+        raise InputError([Problem("", "no agent configs (*.yaml) here", str(directory))],
+                         FILE_EXIT_CODE)
     for f in files:
         cfg = load_agent_config(f, problems)
-        if cfg is not None:
-            configs[cfg.id] = cfg
+        if cfg is None:
+            continue
+        if cfg.id in configs:
+            problems.append(Problem("id", f"duplicate agent id '{cfg.id}' (also in "
+                                          f"{configs[cfg.id].path})", str(f)))
+        configs[cfg.id] = cfg
     if problems:
-        raise InputError(problems)
+        raise InputError(problems, FILE_EXIT_CODE)
     return configs
 
 
@@ -95,18 +105,40 @@ def _find_mission(plan, given: str | None):
     return None
 
 
+def refuse_unsafe(plan, mission, configs, file: str) -> bool:
+    """Before any link opens: a plan for another mission is an input error (exit 2); an
+    unsafe plan (executive/plan_safety.py) is refused with every reason.  True if refused."""
+    from executive.plan_safety import plan_safety_problems
+    from planner.fields import FILE_EXIT_CODE
+    from planner.plan import mission_problems
+
+    problems = mission_problems(plan, mission, file)
+    if problems:
+        raise InputError(problems, FILE_EXIT_CODE)
+    unsafe = plan_safety_problems(plan, mission.arena, configs, file)
+    for p in unsafe:
+        print(f"error: unsafe plan: {p}", file=sys.stderr)
+    if unsafe:
+        print(f"error: not started — the plan is unsafe ({len(unsafe)} problem"
+              f"{'s' if len(unsafe) != 1 else ''}); nothing was connected or armed",
+              file=sys.stderr)
+    return bool(unsafe)
+
+
 def cmd_run(args: argparse.Namespace) -> int:
     from executive.clock import VehicleClock, WallClock
     from executive.mission_run import fly_plan, print_summary
     from mortar.paths import AGENTS
     from planner.plan import read_plan
 
-    plan = read_plan(args.plan)
+    plan = read_plan(args.plan)                   # exit 2 listing every problem of the file
     configs = load_agents(Path(args.agents) if args.agents else AGENTS)
     mission = _find_mission(plan, args.mission)
     if mission is None:
         _say("note: mission file not found or changed since planning: geofence check off, "
              "brick heights 0.2 m")
+    elif refuse_unsafe(plan, mission, configs, args.plan):
+        return 2
     clock = VehicleClock() if args.vehicle_clock else WallClock()
     result = fly_plan(plan, configs, clock, Path(args.output),
                       fence_of(mission) if mission else None,

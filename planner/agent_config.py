@@ -190,10 +190,10 @@ def parse_agent_config(data: object, problems: list[Problem], file: str = "") ->
 
 
 def load_agent_config(path: Path, problems: list[Problem]) -> AgentConfig | None:
-    from planner.fields import load_yaml
+    """Read one agent config file with every safeguard of planner.fields.load_document."""
+    from planner.fields import load_document
 
-    before = len(problems)
-    data = load_yaml(path, problems)
-    if len(problems) > before:
+    data = load_document(path, problems, kind="agent config", syntax="yaml")
+    if data is None:
         return None
     return parse_agent_config(data, problems, str(path))

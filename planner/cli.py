@@ -250,7 +250,7 @@ def cmd_check(args: argparse.Namespace) -> int:
     from planner.plan import read_plan
 
     mission = load_mission(args.mission)
-    plan = read_plan(args.plan)
+    plan = read_plan(args.plan, mission)          # exit 2 listing every problem of the file
     violations = check_plan(mission, plan)
     for v in violations:
         print(f"violation: {v}")

@@ -10,6 +10,8 @@ import sys
 import threading
 from dataclasses import replace
 
+from planner.fields import FILE_EXIT_CODE, InputError, Problem
+
 
 def _pair(text: str, kind=float) -> tuple[str, float]:
     key, sep, value = text.rpartition(":")
@@ -87,9 +89,18 @@ def run(args) -> int:
     mission = load_mission(args.mission)
     try:
         faults = faults_from_args(args)
+    except InputError:
+        raise                                     # a bad --faults file: listed, exit 2
     except (ValueError, OSError) as exc:
         print(f"error: faults: {exc}", file=sys.stderr)
         return 1
+    team = [a.id for a in mission.agents]
+    strangers = [Problem("", f"faults: {key} names '{aid}', which is not in the team of "
+                             f"mission {mission.name} ({', '.join(team)})")
+                 for key in ("die", "low_battery") for aid in getattr(faults, key)
+                 if aid not in team]
+    if strangers:
+        raise InputError(strangers, FILE_EXIT_CODE)
     ports = {a.id: (a.port or 0) + args.port_offset for a in mission.agents}
     try:
         sim = Simulation.from_mission(mission, speedup=args.speedup, flavour=args.flavour,

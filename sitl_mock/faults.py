@@ -6,7 +6,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 
-import yaml
+from planner.agent_config import ID_PATTERN
+from planner.fields import (FILE_EXIT_CODE, InputError, Problem, Reader, check_values, join,
+                            load_document, read_vector)
 
 
 @dataclass
@@ -44,19 +46,111 @@ class Faults:
         return any(a <= t < b for a, b in self.outages)
 
     @classmethod
-    def from_dict(cls, data: dict | None) -> "Faults":
-        data = dict(data or {})
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise ValueError(f"unknown fault key(s): {', '.join(unknown)} "
-                             f"(known: {', '.join(sorted(known))})")
-        return cls(**data)
+    def from_dict(cls, data: dict | None, file: str = "") -> "Faults":
+        """Faults from a mapping; raises FaultsError (an InputError, exit code 2, and a
+        ValueError) listing every problem with its path."""
+        problems: list[Problem] = []
+        check_values(data, problems, file)
+        faults = parse_faults(data, problems, file)
+        if problems:
+            raise FaultsError(problems, FILE_EXIT_CODE)
+        return faults
 
     @classmethod
     def from_yaml(cls, path: str | Path) -> "Faults":
-        with open(path, encoding="utf-8") as fh:
-            data = yaml.safe_load(fh) or {}
-        if not isinstance(data, dict):
-            raise ValueError(f"{path}: expected a mapping of fault settings")
-        return cls.from_dict(data.get("faults", data))
+        """Faults from a YAML file: the settings at the top level or under `faults:`.  The
+        file is read with every safeguard of planner.fields.load_document."""
+        problems: list[Problem] = []
+        file = str(path)
+        data = load_document(path, problems, kind="fault file", syntax="yaml", allow_empty=True)
+        faults = None
+        if data is not None:
+            if isinstance(data, dict) and "faults" in data:
+                top = Reader(data, "", problems, file)
+                faults = parse_faults(top.raw("faults"), problems, file, "faults")
+                top.finish()
+            else:
+                faults = parse_faults(data, problems, file)
+        if problems or faults is None:
+            raise FaultsError(problems, FILE_EXIT_CODE)
+        return faults
+
+
+class FaultsError(InputError, ValueError):
+    """Bad fault settings: an InputError (listed by `mortar`, exit 2) that callers catching
+    ValueError, as before, still catch."""
+
+
+MAX_LATENCY_S = 10.0
+MAX_COMMAND_ID = 65535
+
+
+def parse_faults(data: object, problems: list[Problem], file: str = "",
+                 path: str = "") -> Faults:
+    """Read fault settings field by field; problems are appended, defaults returned if any."""
+    before = len(problems)
+    r = Reader(data, path, problems, file)
+    values: dict = {
+        "packet_loss": r.number("packet_loss", 0.0, minimum=0.0, maximum=1.0),
+        "latency_s": r.number("latency_s", 0.0, minimum=0.0, maximum=MAX_LATENCY_S),
+        "drop_mission_ack": r.integer("drop_mission_ack", 0, minimum=0),
+        "gripper_failure_p": r.number("gripper_failure_p", 0.0, minimum=0.0, maximum=1.0),
+        "arm_ready_after_s": r.number("arm_ready_after_s", 2.0, minimum=0.0),
+        "seed": r.integer("seed", 0),
+    }
+    outages = []
+    for i, window in enumerate(r.items("outages")):
+        where = join(join(r.path, "outages"), i)
+        pair = read_vector(window, 2, where, problems, file)
+        if pair is None:
+            continue
+        if pair[0] < 0:
+            problems.append(Problem(where, f"starts at {pair[0]:g} s, before time 0", file))
+        if pair[1] < pair[0]:
+            problems.append(Problem(where, f"ends at {pair[1]:g} s, before it starts at "
+                                    f"{pair[0]:g} s", file))
+        outages.append(pair)
+    values["outages"] = outages
+    values["drop_command_ack"] = _drop_command_ack(r)
+    for key, hi in (("die", None), ("low_battery", 100.0)):
+        m = r.mapping(key)
+        values[key] = {}
+        for agent, _value, _where in m.entries():
+            if not ID_PATTERN.match(agent):
+                m.error(agent, f"'{agent}' is not an agent id")
+            values[key][agent] = m.number(agent, required=True, minimum=0.0, maximum=hi)
+    known = [f.name for f in fields(Faults)]
+    for name in known:                          # settings added later read themselves
+        if name not in values and r.has(name):
+            values[name] = r.raw(name)
+    for key in r.data:
+        if key not in r.used:
+            r.error(str(key), f"unknown fault setting (known: {', '.join(known)})")
+    if len(problems) > before:
+        return Faults()
+    try:
+        return Faults(**values)
+    except (ValueError, TypeError) as exc:
+        problems.append(Problem(path, str(exc), file))
+        return Faults()
+
+
+def _drop_command_ack(r: Reader) -> int | dict[int, int]:
+    value = r.raw("drop_command_ack", 0)
+    if not isinstance(value, dict):
+        return r.integer("drop_command_ack", 0, minimum=0)
+    out = {}
+    where = join(r.path, "drop_command_ack")
+    for key, n in value.items():
+        command = int(key) if isinstance(key, str) and key.isdigit() else key
+        if isinstance(command, bool) or not isinstance(command, int) \
+                or not 0 <= command <= MAX_COMMAND_ID:
+            r.problems.append(Problem(join(where, str(key)), "expected a MAV_CMD number "
+                                      f"(0..{MAX_COMMAND_ID}) as key", r.file))
+            continue
+        if isinstance(n, bool) or not isinstance(n, int) or n < 0:
+            r.problems.append(Problem(join(where, str(key)), "expected a whole number of ACKs "
+                                      f"to drop (at least 0), got {n!r}", r.file))
+            continue
+        out[command] = n
+    return out

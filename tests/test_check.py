@@ -153,8 +153,8 @@ def test_check_cli(mission1, tmp_path, capsys):
     out = capsys.readouterr().out
     assert "violation: metrics.cost" in out
     (tmp_path / "junk.json").write_text("{not json")
-    assert main(["check", mission, str(tmp_path / "junk.json")]) == 1
-    assert "cannot parse plan" in capsys.readouterr().err
+    assert main(["check", mission, str(tmp_path / "junk.json")]) == 2    # a bad plan file
+    assert "junk.json: JSON syntax error: line 1, column 2" in capsys.readouterr().err
 
 
 def test_gantt_written(mission1, tmp_path):
