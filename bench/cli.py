@@ -60,6 +60,20 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="markdown file whose scaling section is rewritten (default: print only)")
     s.set_defaults(handler=cmd_scaling)
 
+    f = bsub.add_parser("fuzz-files", help="malformed plan/agent/fault/mission files: clear "
+                                           "errors?",
+                        description="N seeded mutations of a valid file of every kind the "
+                                    "field CLI reads, each put through what the CLI does with "
+                                    "it; counts clear errors, still-valid files, unclear errors "
+                                    "and crashes. Exit 1 if any crash or unclear error.")
+    f.add_argument("-n", type=int, default=200, metavar="N", help="files per kind (default 200)")
+    f.add_argument("--seed", type=int, default=0)
+    f.add_argument("--csv", default=None, metavar="PATH",
+                   help="per-file CSV (default bench/results/fuzz_files.csv)")
+    f.add_argument("--out", default=None, metavar="MD",
+                   help="markdown file whose fuzz-files section is rewritten (default: print only)")
+    f.set_defaults(handler=cmd_fuzz_files)
+
 
 def _ints(text: str, flag: str) -> list[int]:
     try:
@@ -119,3 +133,15 @@ def cmd_scaling(args: argparse.Namespace) -> int:
                             command=_command())
     except ValueError as exc:
         raise InputError([Problem("--solvers", str(exc))]) from None
+
+
+def cmd_fuzz_files(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from bench import fuzz_files
+
+    if args.n < 1:
+        raise InputError([Problem("-n", f"must be at least 1, got {args.n}")])
+    return fuzz_files.main(n=args.n, seed=args.seed,
+                           csv_path=Path(args.csv) if args.csv else fuzz_files.DEFAULT_CSV,
+                           out=args.out, command=_command())

@@ -4,7 +4,7 @@ Pure: the plan, the arena and the agent configs in, one located problem per reas
 Unsafe means a place the plan sends a vehicle to that lies outside the arena, below the
 ground or above the ceiling: every action's target (the gripping point), for a UAV also
 the vehicle's own origin at that target (target minus the gripper offset, as the executive
-flies it), and every UAV's cruise altitude.  The geofence that clamps each setpoint in
+flies it), every UAV's cruise altitude, and each vehicle's home (where it returns to).  The geofence that clamps each setpoint in
 flight is another module's job; this one refuses a bad plan before anything arms.
 """
 
@@ -45,6 +45,11 @@ def plan_safety_problems(plan: Plan, arena: Arena, configs: dict[str, AgentConfi
     out: list[Problem] = []
     for aid, entry in plan.agents.items():
         cfg = configs.get(aid)
+        if cfg is not None:                   # the executive flies every vehicle home at the end
+            why = _where(cfg.home, arena)
+            if why:
+                out.append(Problem(f"agents.{aid}", f"home of {aid} {_fmt(cfg.home)} "
+                                   f"({cfg.path or 'agent config'}) is {why}", file))
         if cfg is not None and cfg.type == "uav":
             if cfg.cruise_altitude > arena.ceiling + TOL_M:
                 out.append(Problem(f"agents.{aid}", f"{aid} would cruise at "

@@ -18,6 +18,16 @@ AUTOPILOTS = ("px4", "ardupilot")
 GRASP_CONFIRM = ("gripper_state", "ack")
 ID_PATTERN = re.compile(r"^[a-z][a-z0-9_]{0,31}$")
 URL_SCHEMES = ("udpout", "udpin", "udp", "tcp", "tcpin", "serial")
+# Upper bounds far above any MBZIRC vehicle: they catch typos and nonsense, not tuning.
+MAX_SPEED = 100.0          # m/s
+MAX_ACCEL = 100.0          # m/s²
+MAX_JERK = 1000.0          # m/s³
+MAX_YAW_RATE = 20.0        # rad/s
+MAX_ALTITUDE = 1000.0      # m
+MAX_COST = 1e6             # per second
+MAX_RADIUS = 10.0          # m (body radius, arm reach)
+MAX_TIMEOUT_S = 3600.0
+MAX_COORD = 1e4            # m, local ENU
 
 
 @dataclass(frozen=True)
@@ -110,6 +120,12 @@ def _read_url(r: Reader) -> str:
     return url
 
 
+def _bounded(r: Reader, key: str, vector: tuple[float, ...], limit: float) -> tuple[float, ...]:
+    if any(abs(v) > limit for v in vector):
+        r.error(key, f"each number must lie within ±{limit:g}, got {list(vector)}")
+    return vector
+
+
 def parse_agent_config(data: object, problems: list[Problem], file: str = "") -> AgentConfig:
     """Read one agent config document; problems are appended, a best-effort value is returned."""
     r = Reader(data, "", problems, file)
@@ -127,45 +143,53 @@ def parse_agent_config(data: object, problems: list[Problem], file: str = "") ->
 
     autopilot = r.string("autopilot", "px4", choices=AUTOPILOTS)
     motion = r.mapping("motion", required=True)
-    speed = motion.number("speed", required=True, positive=True)
-    v_max = motion.number("v_max", required=True, positive=True)
-    a_max = motion.number("a_max", required=True, positive=True)
-    j_max = motion.number("j_max", required=True, positive=True)
-    vz_max = motion.number("vz_max", 1.0, positive=True)
-    yaw_rate = motion.number("yaw_rate_max", 1.0, positive=True)
+    speed = motion.number("speed", required=True, positive=True, maximum=MAX_SPEED)
+    v_max = motion.number("v_max", required=True, positive=True, maximum=MAX_SPEED)
+    a_max = motion.number("a_max", required=True, positive=True, maximum=MAX_ACCEL)
+    j_max = motion.number("j_max", required=True, positive=True, maximum=MAX_JERK)
+    vz_max = motion.number("vz_max", 1.0, positive=True, maximum=MAX_SPEED)
+    yaw_rate = motion.number("yaw_rate_max", 1.0, positive=True, maximum=MAX_YAW_RATE)
     if speed == speed and v_max == v_max and speed > v_max:
         motion.error("speed", f"planning speed {speed:g} m/s exceeds v_max {v_max:g} m/s")
     motion.finish()
 
     cruise = r.number("cruise_altitude", 0.0 if kind == "ugv" else None,
-                      required=kind == "uav", minimum=0.0)
+                      required=kind == "uav", minimum=0.0, maximum=MAX_ALTITUDE)
     if kind == "uav" and cruise == cruise and cruise < 1.0:
         r.error("cruise_altitude", f"a UAV needs a cruise altitude of at least 1 m, got {cruise:g}")
-    cost = r.number("cost_per_s", required=True, positive=True)
-    home = r.vector("home", 3, required=True)
+    cost = r.number("cost_per_s", required=True, positive=True, maximum=MAX_COST)
+    home = _bounded(r, "home", r.vector("home", 3, required=True), MAX_COORD)
     home_yaw = r.number("home_yaw_deg", 0.0)
     rate = r.number("setpoint_rate_hz", 20.0, minimum=2.0, maximum=100.0)
     battery_min = r.number("battery_min_pct", 30.0, minimum=0.0, maximum=100.0)
-    radius = r.number("radius_m", 0.5 if kind != "ugv" else 0.6, positive=True)
+    radius = r.number("radius_m", 0.5 if kind != "ugv" else 0.6, positive=True,
+                      maximum=MAX_RADIUS)
 
     t = r.mapping("timeouts")
     timeouts = Timeouts(
-        heartbeat_s=t.number("heartbeat_s", Timeouts.heartbeat_s, positive=True),
-        connect_s=t.number("connect_s", Timeouts.connect_s, positive=True),
-        command_s=t.number("command_s", Timeouts.command_s, positive=True),
+        heartbeat_s=t.number("heartbeat_s", Timeouts.heartbeat_s, positive=True,
+                             maximum=MAX_TIMEOUT_S),
+        connect_s=t.number("connect_s", Timeouts.connect_s, positive=True,
+                           maximum=MAX_TIMEOUT_S),
+        command_s=t.number("command_s", Timeouts.command_s, positive=True,
+                           maximum=MAX_TIMEOUT_S),
         command_retries=t.integer("command_retries", Timeouts.command_retries, minimum=0,
                                   maximum=20),
-        arm_s=t.number("arm_s", Timeouts.arm_s, positive=True),
-        mission_item_s=t.number("mission_item_s", Timeouts.mission_item_s, positive=True),
-        action_factor=t.number("action_factor", Timeouts.action_factor, minimum=1.0),
-        action_margin_s=t.number("action_margin_s", Timeouts.action_margin_s, minimum=0.0),
+        arm_s=t.number("arm_s", Timeouts.arm_s, positive=True,
+                       maximum=MAX_TIMEOUT_S),
+        mission_item_s=t.number("mission_item_s", Timeouts.mission_item_s, positive=True,
+                                maximum=MAX_TIMEOUT_S),
+        action_factor=t.number("action_factor", Timeouts.action_factor, minimum=1.0,
+                               maximum=100.0),
+        action_margin_s=t.number("action_margin_s", Timeouts.action_margin_s, minimum=0.0,
+                                 maximum=MAX_TIMEOUT_S),
     )
     t.finish()
 
     g = r.mapping("gripper")
     default_offset = (0.0, 0.0, -0.3) if kind != "ugv" else (0.0, 0.0, 0.0)
     gripper = Gripper(
-        offset=g.vector("offset", 3, default_offset),
+        offset=_bounded(g, "offset", g.vector("offset", 3, default_offset), MAX_RADIUS),
         confirm=g.string("confirm", "gripper_state", choices=GRASP_CONFIRM),
         instance=g.integer("instance", 1, minimum=1, maximum=255),
     )
@@ -176,8 +200,9 @@ def parse_agent_config(data: object, problems: list[Problem], file: str = "") ->
         a = r.mapping("arm", required=kind == "ugv")
         if kind != "ugv":
             r.error("arm", "only a ugv has an arm")
-        arm = Arm(reach_height=a.number("reach_height", required=True, positive=True),
-                  offset=a.vector("offset", 2, (0.0, 1.0)))
+        arm = Arm(reach_height=a.number("reach_height", required=True, positive=True,
+                                        maximum=MAX_RADIUS),
+                  offset=_bounded(a, "offset", a.vector("offset", 2, (0.0, 1.0)), MAX_RADIUS))
         a.finish()
     r.finish()
     return AgentConfig(

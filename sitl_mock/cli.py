@@ -10,7 +10,7 @@ import sys
 import threading
 from dataclasses import replace
 
-from planner.fields import FILE_EXIT_CODE, InputError, Problem
+from planner.fields import FILE_EXIT_CODE, InputError
 
 
 def _pair(text: str, kind=float) -> tuple[str, float]:
@@ -84,6 +84,7 @@ def faults_from_args(args):
 
 def run(args) -> int:
     from planner.mission import load_mission
+    from sitl_mock.faults import team_problems
     from sitl_mock.simulation import Simulation
 
     mission = load_mission(args.mission)
@@ -94,11 +95,7 @@ def run(args) -> int:
     except (ValueError, OSError) as exc:
         print(f"error: faults: {exc}", file=sys.stderr)
         return 1
-    team = [a.id for a in mission.agents]
-    strangers = [Problem("", f"faults: {key} names '{aid}', which is not in the team of "
-                             f"mission {mission.name} ({', '.join(team)})")
-                 for key in ("die", "low_battery") for aid in getattr(faults, key)
-                 if aid not in team]
+    strangers = team_problems(faults, mission)
     if strangers:
         raise InputError(strangers, FILE_EXIT_CODE)
     ports = {a.id: (a.port or 0) + args.port_offset for a in mission.agents}

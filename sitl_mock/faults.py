@@ -81,7 +81,16 @@ class FaultsError(InputError, ValueError):
     ValueError, as before, still catch."""
 
 
+def team_problems(faults: Faults, mission, file: str = "") -> list[Problem]:
+    """Fault settings (file or flags) naming agents the mission's team does not have."""
+    team = [a.id for a in mission.agents]
+    return [Problem(f"{key}.{aid}", f"'{aid}' is not in the team of mission {mission.name} "
+                                    f"({', '.join(team)})", file)
+            for key in ("die", "low_battery") for aid in getattr(faults, key) if aid not in team]
+
+
 MAX_LATENCY_S = 10.0
+MAX_TIME_S = 1e6
 MAX_COMMAND_ID = 65535
 
 
@@ -95,7 +104,7 @@ def parse_faults(data: object, problems: list[Problem], file: str = "",
         "latency_s": r.number("latency_s", 0.0, minimum=0.0, maximum=MAX_LATENCY_S),
         "drop_mission_ack": r.integer("drop_mission_ack", 0, minimum=0),
         "gripper_failure_p": r.number("gripper_failure_p", 0.0, minimum=0.0, maximum=1.0),
-        "arm_ready_after_s": r.number("arm_ready_after_s", 2.0, minimum=0.0),
+        "arm_ready_after_s": r.number("arm_ready_after_s", 2.0, minimum=0.0, maximum=MAX_TIME_S),
         "seed": r.integer("seed", 0),
     }
     outages = []
@@ -118,7 +127,8 @@ def parse_faults(data: object, problems: list[Problem], file: str = "",
         for agent, _value, _where in m.entries():
             if not ID_PATTERN.match(agent):
                 m.error(agent, f"'{agent}' is not an agent id")
-            values[key][agent] = m.number(agent, required=True, minimum=0.0, maximum=hi)
+            values[key][agent] = m.number(agent, required=True, minimum=0.0,
+                                          maximum=hi or MAX_TIME_S)
     known = [f.name for f in fields(Faults)]
     for name in known:                          # settings added later read themselves
         if name not in values and r.has(name):
