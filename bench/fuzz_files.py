@@ -46,7 +46,8 @@ PYTHONISMS = ("object has no attribute", "Traceback", "NoneType", "not subscript
               "unhashable", "invalid literal", "KeyError", "object is not", "argument must be",
               "takes ", "positional argument", "unsupported operand", "could not convert")
 WRONG_VALUES: tuple[Any, ...] = (None, True, False, "x", "", 0, -1, 42, 1.5, -3.25, [], {},
-                                 [1, 2], ["a"], {"a": 1}, [[1, 2, 3]], "NaN", "1e999")
+                                 [1, 2], ["a"], {"a": 1}, [[1, 2, 3]], "NaN", "1e999", "a\x00b",
+                                 "a" * 5000, "../" * 50)
 
 FAULTS_DOC = {"faults": {"packet_loss": 0.05, "latency_s": 0.01, "outages": [[10, 12], [30, 31]],
                          "drop_command_ack": {400: 1, 176: 2}, "drop_mission_ack": 1,
@@ -305,8 +306,9 @@ BYTES: dict[str, Callable] = {
 }
 HUGE = "over the size limit"
 MUTATIONS = (*STRUCTURAL, *BYTES, HUGE)
+# Mutations that can never leave a valid file (an empty fault file is valid: no faults).
 MUST_FAIL = ("non-UTF-8", "NUL byte", "UTF-16", "alias bomb", "alias", "deep nesting",
-             "duplicate key", "many digits", "empty", HUGE, "NaN/inf")
+             "duplicate key", "empty", HUGE, "NaN/inf")
 
 
 def serialise(doc: Any, syntax: str) -> bytes:
@@ -411,8 +413,9 @@ def run_case(ctx: Context, case: Case, workdir: Path) -> Result:
         return Result(case, outcome)
     except InputError as exc:
         why = is_clear(exc.problems)
+        detail = why or "; ".join(str(p) for p in exc.problems[:3])
         return Result(case, "unclear" if why else "clear",
-                      why or "; ".join(str(p) for p in exc.problems[:3]))
+                      detail.replace(str(folder) + os.sep, ""))    # no temporary paths
     except Exception as exc:  # noqa: BLE001 - the point: count what would be a traceback
         frame = traceback.extract_tb(exc.__traceback__)[-1]
         return Result(case, "crash", f"{type(exc).__name__}: {exc} "
@@ -506,7 +509,7 @@ def main(n: int = 200, seed: int = 0, csv_path: Path = DEFAULT_CSV, out: str | N
         "",
         by_mutation(results),
     ] + ([ "", "Not clear:", ""] + [f"- {r.case.kind} #{r.case.seed} ({r.case.mutation}): "
-                                     f"{r.outcome}: {r.detail}" for r in crashes[:20]]
+                                     f"{r.outcome}: {r.detail[:300]}" for r in crashes[:20]]
          if crashes else []))
     print(body)
     if out:

@@ -86,6 +86,9 @@ def read_file_bytes(path: str | Path, problems: list[Problem], *, kind: str = "i
     except OSError as exc:
         problems.append(Problem("", f"cannot read file: {exc.strerror}", file))
         return None
+    except ValueError:                                   # e.g. a NUL byte in the name
+        problems.append(Problem("", "cannot read file: not a valid file name", file[:200]))
+        return None
     if stat.S_ISDIR(st.st_mode):
         problems.append(Problem("", f"is a directory, not a {kind} file", file))
         return None
@@ -105,6 +108,14 @@ def read_file_bytes(path: str | Path, problems: list[Problem], *, kind: str = "i
         problems.append(Problem("", too_big, file))
         return None
     return raw
+
+
+def is_file(path: str | Path) -> bool:
+    """Path.is_file() that says False instead of raising (e.g. a name too long for the OS)."""
+    try:
+        return Path(path).is_file()
+    except (OSError, ValueError):
+        return False
 
 
 def decode_text(raw: bytes, problems: list[Problem], file: str = "", *,

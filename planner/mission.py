@@ -12,7 +12,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 from planner.agent_config import AgentConfig, ID_PATTERN, load_agent_config
-from planner.fields import InputError, Problem, Reader, join, load_yaml, read_vector
+from planner.fields import InputError, Problem, Reader, is_file, join, load_yaml, read_vector
 
 FORMAT_VERSION = 1
 COLOURS = ("red", "green", "blue", "orange")
@@ -242,7 +242,7 @@ def _team(r: Reader, base: Path, problems: list[Problem], file: str) -> tuple[Ag
         if not config:
             continue
         path = (base / config)
-        if not path.is_file():
+        if not is_file(path):
             e.error("config", f"agent config file '{config}' not found")
             continue
         cfg = load_agent_config(path, problems)
