@@ -63,7 +63,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                        description="Independently check a plan against the mission's model: "
                                    "options, durations, order, carry slot, enables, joint "
                                    "actions, after lists, targets and metrics. Exit 1 listing "
-                                   "each violation.")
+                                   "each violation; exit 2 if the plan file itself is broken "
+                                   "or made for another mission.")
     p.add_argument("mission", metavar="MISSION")
     p.add_argument("plan", metavar="PLAN")
     p.set_defaults(handler=cmd_check)

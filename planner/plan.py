@@ -215,6 +215,7 @@ def _action_dict(a: Action) -> dict[str, Any]:
 
 
 MAX_TIME_S = 1e6          # plan times beyond ~11 days are refused as nonsense
+MAX_YAW_DEG = 720.0       # headings in degrees; more is a units mistake
 HEX64 = re.compile(r"^[0-9a-f]{64}$")
 
 
@@ -244,7 +245,7 @@ def _read_action(x: Any, path: str, agent_id: str, problems: list[FieldProblem],
     if start == start and end == end and end < start:
         r.error("end_s", f"ends at {end:g} s, before it starts at {start:g} s")
     target = r.vector("target", 3, required=True)
-    yaw = r.number("yaw_deg", 0.0)
+    yaw = r.number("yaw_deg", 0.0, minimum=-MAX_YAW_DEG, maximum=MAX_YAW_DEG)
     partners = r.strings("partners")
     if agent_id in partners:
         r.error("partners", f"an agent is not its own partner ({agent_id})")
@@ -271,7 +272,8 @@ def _read_bricks(r: Reader) -> dict[str, dict[str, Any]]:
                  "pile_index": b.integer("pile_index", 0, minimum=0),
                  "pick": list(b.vector("pick", 3, required=True)),
                  "slot": list(b.vector("slot", 3, required=True)),
-                 "yaw_deg": b.number("yaw_deg", 0.0)}
+                 "yaw_deg": b.number("yaw_deg", 0.0, minimum=-MAX_YAW_DEG,
+                                            maximum=MAX_YAW_DEG)}
         b.finish()
         out[bid] = entry
     return out

@@ -115,6 +115,9 @@ def parse_faults(data: object, problems: list[Problem], file: str = "",
             continue
         if pair[0] < 0:
             problems.append(Problem(where, f"starts at {pair[0]:g} s, before time 0", file))
+        if max(pair) > MAX_TIME_S:
+            problems.append(Problem(where, f"must lie within {MAX_TIME_S:g} s of simulated "
+                                    "time", file))
         if pair[1] < pair[0]:
             problems.append(Problem(where, f"ends at {pair[1]:g} s, before it starts at "
                                     f"{pair[0]:g} s", file))
