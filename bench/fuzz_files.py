@@ -398,6 +398,11 @@ def is_clear(problems: list[Problem]) -> str:
     return ""
 
 
+def _anonymous(text: str, folder: Path) -> str:
+    """Details without this machine's paths (the results are committed)."""
+    return text.replace(str(folder) + os.sep, "").replace(str(ROOT), "<checkout>")
+
+
 def run_case(ctx: Context, case: Case, workdir: Path) -> Result:
     """Write the case's file where its loader looks and classify what happens."""
     folder = Path(tempfile.mkdtemp(dir=workdir))
@@ -414,12 +419,12 @@ def run_case(ctx: Context, case: Case, workdir: Path) -> Result:
     except InputError as exc:
         why = is_clear(exc.problems)
         detail = why or "; ".join(str(p) for p in exc.problems[:3])
-        return Result(case, "unclear" if why else "clear",
-                      detail.replace(str(folder) + os.sep, ""))    # no temporary paths
+        return Result(case, "unclear" if why else "clear", _anonymous(detail, folder))
     except Exception as exc:  # noqa: BLE001 - the point: count what would be a traceback
         frame = traceback.extract_tb(exc.__traceback__)[-1]
-        return Result(case, "crash", f"{type(exc).__name__}: {exc} "
-                                     f"({Path(frame.filename).name}:{frame.lineno})")
+        return Result(case, "crash", _anonymous(f"{type(exc).__name__}: {exc} "
+                                                f"({Path(frame.filename).name}:{frame.lineno})",
+                                                folder))
     finally:
         for f in folder.iterdir():
             f.unlink()
