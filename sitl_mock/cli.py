@@ -10,6 +10,8 @@ import sys
 import threading
 from dataclasses import replace
 
+from planner.fields import FILE_EXIT_CODE, InputError
+
 
 def _pair(text: str, kind=float) -> tuple[str, float]:
     key, sep, value = text.rpartition(":")
@@ -115,11 +117,14 @@ def signing_from_args(args, mission):
 
 def run(args) -> int:
     from planner.mission import load_mission
+    from sitl_mock.faults import team_problems
     from sitl_mock.simulation import Simulation
 
     mission = load_mission(args.mission)
     try:
         faults = faults_from_args(args)
+    except InputError:
+        raise                                     # a bad --faults file: listed, exit 2
     except (ValueError, OSError) as exc:
         print(f"error: faults: {exc}", file=sys.stderr)
         return 1
@@ -128,6 +133,9 @@ def run(args) -> int:
     except ValueError as exc:
         print(f"error: signing: {exc}", file=sys.stderr)
         return 1
+    strangers = team_problems(faults, mission)
+    if strangers:
+        raise InputError(strangers, FILE_EXIT_CODE)
     ports = {a.id: (a.port or 0) + args.port_offset for a in mission.agents}
     try:
         sim = Simulation.from_mission(mission, speedup=args.speedup, flavour=args.flavour,
