@@ -8,6 +8,7 @@ dataclasses too, so a message is self-describing and a network transport can car
 from __future__ import annotations
 
 import dataclasses
+import functools
 import typing
 from dataclasses import dataclass
 from typing import Any, ClassVar
@@ -182,9 +183,15 @@ def _encode(value: Any) -> Any:
     return value
 
 
+@functools.lru_cache(maxsize=None)
+def _hints(kind: type) -> dict[str, Any]:
+    """A record's field types, resolved once (resolving them is most of the decode time)."""
+    return typing.get_type_hints(kind)
+
+
 def _decode(kind: Any, data: Any) -> Any:
     if dataclasses.is_dataclass(kind):
-        hints = typing.get_type_hints(kind)
+        hints = _hints(kind)
         return kind(**{f.name: _decode(hints[f.name], data[f.name])
                        for f in dataclasses.fields(kind) if f.name in data})
     origin = typing.get_origin(kind)

@@ -9,6 +9,8 @@ start schedule (a protocol bug would surface here, not in a plan).
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 from planner.gpgp.agent import PlanningAgent, ProtocolError
 from planner.gpgp.params import GpgpParams
 from planner.gpgp.transport import InProcessTransport, TransportError
@@ -69,6 +71,16 @@ def solve(problem: Problem, options: SolveOptions) -> SolveResult:
         info["params"] = {k: v for k, v in params.as_dict().items()
                           if v != getattr(GpgpParams(), k)}
     return SolveResult(schedule, info, transport.log if options.trace else None)
+
+
+def schedule_from_finals(problem: Problem, finals: dict[str, tuple]):
+    """The verified schedule (and option choice) from each agent's final schedule, e.g. the
+    ones agents in separate processes wrote; SolverError if they do not form the plan."""
+    evaluator = Evaluator(problem)
+    agents = [SimpleNamespace(id=a, final=tasks) for a, tasks in sorted(finals.items())]
+    schedule, choice = _assemble(problem, agents)
+    _verify(problem, evaluator, schedule, choice)
+    return schedule, choice, round(evaluator.score(choice), 12)
 
 
 def _assemble(problem: Problem, agents: list[PlanningAgent]):
