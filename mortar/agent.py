@@ -28,7 +28,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="this robot's agent config (e.g. configs/agents/uav1.yaml)")
     p.add_argument("--zenoh", metavar="CONFIG",
                    help="Zenoh JSON5 config file (TLS, user/password, endpoints), taken as "
-                        "is; default: peer mode, no multicast scouting, lease 1 s")
+                        "is; default: peer mode, no multicast scouting, lease 1 s, and without "
+                        "--listen/--connect the loopback team: the k-th agent (sorted ids) "
+                        "listens on tcp/127.0.0.1:7448+k and connects to those before it")
     p.add_argument("--listen", action="append", default=[], metavar="ENDPOINT",
                    help="Zenoh endpoint to listen on, e.g. tcp/127.0.0.1:7448 (repeatable)")
     p.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
@@ -114,14 +116,19 @@ def _run_agent(args, mission, agent_id: str, mission_id: str, params_in: dict) -
     from transport.base import TransportError
     from transport.liveness import Liveness
     from transport.zenoh_transport import (ZenohSettings, ZenohTransport, lease_ms,
-                                           new_session_id, open_session, zenoh_config)
+                                           loopback_endpoints, new_session_id, open_session,
+                                           zenoh_config)
 
     try:
         params = GpgpParams.from_options(params_in)
     except (TypeError, ValueError) as exc:
         raise InputError([Problem("--param", str(exc))]) from None
     problem = derive_problem(mission)
-    settings = ZenohSettings(args.zenoh, tuple(args.listen), tuple(args.connect), args.scouting)
+    team = tuple(a.id for a in problem.agents)
+    listen, connect = tuple(args.listen), tuple(args.connect)
+    if not (args.zenoh or listen or connect or args.scouting):
+        listen, connect = loopback_endpoints(team, agent_id)
+    settings = ZenohSettings(args.zenoh, listen, connect, args.scouting)
     try:
         lease = lease_ms(zenoh_config(settings))
         session = open_session(settings)
@@ -132,7 +139,6 @@ def _run_agent(args, mission, agent_id: str, mission_id: str, params_in: dict) -
         print(f"note: transport lease {lease} ms: a silent peer is noticed only after "
               f"{lease / 1000:g} s", file=sys.stderr)
     session_id = new_session_id()
-    team = tuple(a.id for a in problem.agents)
     transport = liveness = None
     try:
         transport = ZenohTransport(session, mission_id, agent_id, team, "plan", session_id,

@@ -93,6 +93,10 @@ class Liveness:
                 self._changed.wait(left)
 
     def close(self) -> None:
+        """Withdraw my token (peers see me leave) and stop listening; twice is harmless."""
         if self._token is not None:
             self._token.undeclare()
-        self._sub.undeclare()
+            self._token = None
+        if self._sub is not None:
+            self._sub.undeclare()
+            self._sub = None

@@ -52,6 +52,28 @@ class ZenohSettings:
     lease_ms: int = DEFAULT_LEASE_MS        # default config only
 
 
+DEFAULT_BASE_PORT = 7448
+
+
+def loopback_endpoints(team: tuple[str, ...], agent: str, base_port: int = DEFAULT_BASE_PORT,
+                       ) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """The zero-configuration loopback team: the k-th agent (sorted ids) listens on
+    tcp/127.0.0.1:base_port+k and connects to every agent before it."""
+    order = sorted(team)
+    k = order.index(agent)
+    return ((f"tcp/127.0.0.1:{base_port + k}",),
+            tuple(f"tcp/127.0.0.1:{base_port + j}" for j in range(k)))
+
+
+def unused_tcp_port(host: str = "127.0.0.1") -> int:
+    """A TCP port nothing listens on right now (the OS picks it)."""
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind((host, 0))
+        return s.getsockname()[1]
+
+
 def check_name(kind: str, value: str) -> str:
     """A mission or agent id usable as one chunk of a key expression, or ValueError."""
     if not NAME.match(value or ""):
@@ -239,6 +261,10 @@ class ZenohTransport(Transport):
         return 1
 
     def close(self) -> None:
+        """Stop sending and receiving (the session itself belongs to the caller)."""
         for sub in self._subs:
             sub.undeclare()
-        self._publisher.undeclare()
+        self._subs = []
+        if self._publisher is not None:
+            self._publisher.undeclare()
+            self._publisher = None
