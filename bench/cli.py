@@ -60,6 +60,19 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="markdown file whose scaling section is rewritten (default: print only)")
     s.set_defaults(handler=cmd_scaling)
 
+    d = bsub.add_parser("distributed", help="planning over Zenoh between processes; liveness",
+                        description="Plan paper_mission2 in process and with 4 `mortar agent` "
+                                    "processes over Zenoh on loopback (time, CPU, messages, "
+                                    "bytes, same plan), and time how fast a peer notices an "
+                                    "agent killed (kill -9) or frozen (SIGSTOP).")
+    d.add_argument("--runs", type=int, default=5, help="planning runs per mode (default 5)")
+    d.add_argument("--kills", type=int, default=10, help="liveness runs per signal (default 10)")
+    d.add_argument("--csv", default=None, metavar="PATH",
+                   help="per-run CSV (default bench/results/distributed.csv)")
+    d.add_argument("--out", default=None, metavar="MD",
+                   help="markdown file whose distributed section is rewritten (default: print only)")
+    d.set_defaults(handler=cmd_distributed)
+
 
 def _ints(text: str, flag: str) -> list[int]:
     try:
@@ -119,3 +132,14 @@ def cmd_scaling(args: argparse.Namespace) -> int:
                             command=_command())
     except ValueError as exc:
         raise InputError([Problem("--solvers", str(exc))]) from None
+
+
+def cmd_distributed(args: argparse.Namespace) -> int:
+    from bench import distributed
+
+    for flag, value in (("--runs", args.runs), ("--kills", args.kills)):
+        if value < 1:
+            raise InputError([Problem(flag, f"must be at least 1, got {value}")])
+    return distributed.main(runs=args.runs, kills=args.kills,
+                            csv_path=args.csv or distributed.DEFAULT_CSV, out=args.out,
+                            command=_command())

@@ -67,6 +67,8 @@ def solve(problem: Problem, options: SolveOptions) -> SolveResult:
         "trade_restarts": lead.stats["restarts"],
         "objective": round(evaluator.score(choice), 12),
     }
+    if params.wire:
+        info["bytes"] = transport.bytes          # JSON of every message, as a network carries it
     if params.as_dict() != GpgpParams().as_dict():
         info["params"] = {k: v for k, v in params.as_dict().items()
                           if v != getattr(GpgpParams(), k)}

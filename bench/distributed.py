@@ -1,0 +1,251 @@
+"""`mortar bench distributed`: planning over Zenoh between processes against in process,
+and how fast the survivors notice a peer that dies (kill -9) or freezes (SIGSTOP).
+
+Planning: paper_mission2 (4 agents) planned R times in process (`mortar plan`'s engine;
+once more with `wire=True` for the JSON bytes) and R times by 4 `mortar agent --plan-only`
+processes on loopback.  Per run: planning time (first agent's start to last agent's
+finish, after the team assembled), the processes' CPU time during planning (os.times),
+messages and bytes, and whether the assembled plan equals the in-process one.
+
+Liveness: a `mortar agent` waits for its team with its token up; a monitor session in
+this process connected to it records when the token's DELETE arrives after `kill -9`
+(TCP reset) and after SIGSTOP (only the transport lease can tell), over K runs each.
+"""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from bench import report
+from mortar.paths import ROOT
+
+MISSION = ROOT / "configs" / "missions" / "paper_mission2.yaml"
+WAITER_MISSION = ROOT / "configs" / "missions" / "paper_mission1.yaml"
+AGENTS = ROOT / "configs" / "agents"
+DEFAULT_CSV = report.RESULTS / "distributed.csv"
+
+
+@dataclass(frozen=True)
+class PlanRow:
+    mode: str                 # "in-process" | "zenoh"
+    run: int
+    planning_s: float
+    wall_s: float             # zenoh: spawning the processes to the last exit
+    cpu_s: float              # process CPU time while planning (sum over processes)
+    messages: int             # protocol messages (a broadcast is one)
+    sent: int                 # everything published, with retries, answers and Finished
+    bytes: int                # JSON bytes of the messages sent (zenoh: whole envelopes)
+    received_bytes: int       # zenoh: bytes that arrived at the agents, summed
+    retries: int
+    same_plan: bool
+
+
+@dataclass(frozen=True)
+class LiveRow:
+    signal: str
+    run: int
+    detect_s: float
+
+
+def _mortar(*args: str) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "mortar", *args], cwd=ROOT,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def _comparable(plan: dict) -> tuple:
+    m = plan["metrics"]
+    return (plan["agents"], plan["bricks"],
+            tuple(m[k] for k in ("quality", "makespan_s", "cost", "objective")))
+
+
+def in_process(runs: int) -> tuple[list[PlanRow], tuple]:
+    import os
+
+    from planner.mission import load_mission
+    from planner.plan import plan_to_dict
+    from planner.problem import derive_problem
+    from planner.solvers import SolveOptions, plan_mission
+
+    mission = load_mission(MISSION)
+    problem = derive_problem(mission)
+    _plan, wired = plan_mission(mission, "gpgp", SolveOptions(params={"wire": True}), problem)
+    rows, reference = [], None
+    for k in range(runs):
+        t = os.times()
+        plan, result = plan_mission(mission, "gpgp", SolveOptions(), problem)
+        u = os.times()
+        key = _comparable(plan_to_dict(plan))
+        reference = reference or key
+        rows.append(PlanRow("in-process", k, plan.metrics.planning_time_s, math_nan(),
+                            u.user + u.system - t.user - t.system, result.info["messages"],
+                            result.info["messages"], wired.info["bytes"], 0, 0,
+                            key == reference))
+    return rows, reference
+
+
+def math_nan() -> float:
+    return float("nan")
+
+
+def over_zenoh(runs: int, reference: tuple) -> list[PlanRow]:
+    from transport.zenoh_transport import unused_tcp_port
+
+    team = ("uav1", "uav2", "uav3", "ugv1")
+    rows = []
+    for k in range(runs):
+        with tempfile.TemporaryDirectory() as tmp:
+            out = Path(tmp)
+            ports = [unused_tcp_port() for _ in team]
+            started = time.monotonic()
+            procs = []
+            for i, a in enumerate(team):
+                args = ["agent", str(MISSION), "--agent", str(AGENTS / f"{a}.yaml"),
+                        "--plan-only", "-o", str(out), "--listen", f"tcp/127.0.0.1:{ports[i]}"]
+                for p in ports[:i]:
+                    args += ["--connect", f"tcp/127.0.0.1:{p}"]
+                procs.append(_mortar(*args))
+            codes = [p.wait(timeout=120) for p in procs]
+            wall = time.monotonic() - started
+            if any(codes):
+                errors = "; ".join(p.stderr.read().strip() for p in procs)
+                raise RuntimeError(f"zenoh planning run {k} failed: {errors}")
+            files = [json.loads((out / f"{a}.json").read_text()) for a in team]
+            done = subprocess.run([sys.executable, "-m", "mortar", "plan-assemble", str(MISSION),
+                                   str(out), "-o", str(out / "plan.json")], cwd=ROOT,
+                                  capture_output=True, text=True)
+            same = done.returncode == 0 and \
+                _comparable(json.loads((out / "plan.json").read_text())) == reference
+        t = [f["transport"] for f in files]
+        sent = sum(x["sent"] for x in t)
+        extra = sum(x["retries"] + x["answers"] for x in t) + len(team)   # + one Finished each
+        rows.append(PlanRow(
+            "zenoh", k,
+            max(f["timing"]["finished_unix"] for f in files)
+            - min(f["timing"]["started_unix"] for f in files),
+            wall, sum(f["timing"]["cpu_s"] for f in files), sent - extra, sent,
+            sum(x["bytes_sent"] for x in t), sum(x["bytes_received"] for x in t),
+            sum(x["retries"] for x in t), same))
+    return rows
+
+
+def liveness(runs: int) -> list[LiveRow]:
+    from transport.liveness import Liveness
+    from transport.zenoh_transport import ZenohSettings, open_session, unused_tcp_port
+
+    rows = []
+    for sig_name, sig in (("SIGKILL", signal.SIGKILL), ("SIGSTOP", signal.SIGSTOP)):
+        for k in range(runs):
+            port = unused_tcp_port()
+            with tempfile.TemporaryDirectory() as tmp:
+                proc = _mortar("agent", str(WAITER_MISSION), "--agent",
+                               str(AGENTS / "uav1.yaml"), "--plan-only", "-o", tmp,
+                               "--join-s", "60", "--listen", f"tcp/127.0.0.1:{port}")
+                session = open_session(ZenohSettings(connect=(f"tcp/127.0.0.1:{port}",)))
+                live = Liveness(session, "paper_mission1", None, "bench")
+                try:
+                    if not _wait(live, "join", 0, 30):
+                        raise RuntimeError("the waiting agent's token never appeared")
+                    n = len(live.events())
+                    sent = time.monotonic()
+                    proc.send_signal(sig)
+                    left = _wait(live, "leave", n, 15)
+                    rows.append(LiveRow(sig_name, k, left.mono_time - sent if left else math_nan()))
+                finally:
+                    if sig == signal.SIGSTOP:
+                        proc.send_signal(signal.SIGCONT)
+                    proc.kill()
+                    proc.wait()
+                    live.close()
+                    session.close()
+    return rows
+
+
+def _wait(live, kind: str, start: int, timeout: float):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        for e in live.events(start):
+            if e.kind == kind and e.agent == "uav1":
+                return e
+        time.sleep(0.002)
+    return None
+
+
+def _stat(values) -> str:
+    xs = [v for v in values if v == v]
+    if not xs:
+        return "–"
+    return f"{report.median(xs):.3f} (min {min(xs):.3f}, max {max(xs):.3f})"
+
+
+def render(local: list[PlanRow], remote: list[PlanRow], live: list[LiveRow],
+           command: str) -> str:
+    med = lambda rows, f: report.median(getattr(r, f) for r in rows)  # noqa: E731
+    lines = [
+        "## Distributed planning and liveness (Zenoh, one process per robot)",
+        "",
+        f"Measured {time.strftime('%Y-%m-%d')} with `{command}` on {report.machine()} "
+        "(shared with other jobs; timings ±30 %). Zenoh "
+        f"{_zenoh_version()}, peers on tcp/127.0.0.1, multicast scouting off, "
+        "transport lease 1 s.",
+        "",
+        f"**Planning paper_mission2** (20 bricks, 3 UAVs + UGV), medians of {len(local)} "
+        f"in-process and {len(remote)} Zenoh runs:",
+        "",
+        "| | in process (1 process) | over Zenoh (4 processes) |",
+        "|---|---|---|",
+        f"| planning time | {med(local, 'planning_s') * 1000:.0f} ms | "
+        f"{med(remote, 'planning_s') * 1000:.0f} ms |",
+        f"| CPU time while planning (all processes) | {med(local, 'cpu_s') * 1000:.0f} ms | "
+        f"{med(remote, 'cpu_s') * 1000:.0f} ms |",
+        f"| start of the processes to the last exit | – | {med(remote, 'wall_s'):.2f} s |",
+        f"| protocol messages (a broadcast is one) | {med(local, 'messages'):.0f} | "
+        f"{med(remote, 'messages'):.0f} |",
+        f"| published, with retries, answers and `Finished` | {med(local, 'sent'):.0f} | "
+        f"{med(remote, 'sent'):.0f} |",
+        f"| JSON bytes sent (Zenoh: whole envelopes) | {med(local, 'bytes'):.0f} | "
+        f"{med(remote, 'bytes'):.0f} |",
+        f"| bytes that arrived, summed over agents | – | {med(remote, 'received_bytes'):.0f} |",
+        f"| retries | 0 | {sum(r.retries for r in remote)} in all runs |",
+        f"| plan equal to the in-process plan | {sum(r.same_plan for r in local)}/{len(local)} | "
+        f"{sum(r.same_plan for r in remote)}/{len(remote)} |",
+        "",
+        f"**Liveliness** (`mortar/<mission>/alive/<agent>/<session>`), time from the signal to "
+        f"the DELETE at a peer, median (min, max) of {len(live) // 2} runs each:",
+        "",
+        "| what happened to the agent's process | detected after (s) |",
+        "|---|---|",
+        f"| `kill -9` (TCP connection reset) | {_stat(r.detect_s for r in live if r.signal == 'SIGKILL')} |",
+        f"| SIGSTOP (frozen: connection open, silent) | {_stat(r.detect_s for r in live if r.signal == 'SIGSTOP')} |",
+        f"| not detected | {sum(1 for r in live if r.detect_s != r.detect_s)} |",
+    ]
+    return "\n".join(lines)
+
+
+def _zenoh_version() -> str:
+    try:
+        from importlib.metadata import version
+        return version("eclipse-zenoh")
+    except Exception:  # noqa: BLE001
+        return "?"
+
+
+def main(runs: int, kills: int, csv_path: str | Path, out: str | None, command: str) -> int:
+    local, reference = in_process(runs)
+    remote = over_zenoh(runs, reference)
+    live = liveness(kills)
+    report.write_csv(local + remote, csv_path)
+    report.write_csv(live, Path(csv_path).with_name(Path(csv_path).stem + "_liveness.csv"))
+    body = render(local, remote, live, command)
+    print(body)
+    if out:
+        report.update_section("distributed", body, out)
+        print(f"rewrote the distributed section of {out}", file=sys.stderr)
+    bad = [r for r in local + remote if not r.same_plan]
+    return 1 if bad else 0
