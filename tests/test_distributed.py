@@ -287,10 +287,13 @@ def test_tls_with_user_password_on_loopback(tmp_path):
     mission = MISSIONS / "paper_mission1.yaml"
     team = ["uav1", "uav2", "ugv1"]
     ports = {a: unused_tcp_port() for a in team}
-    procs = {a: mortar(*agent_args(mission, a, ports, tmp_path / "out", "tls",
-                                   ("--zenoh", str(secure_config(tmp_path, a, f"s3cret-{n}")),
-                                    "--join-s", "40")))
-             for n, a in zip(("1", "2", "3"), team)}
+    passwords = dict(zip(team, ("s3cret-1", "s3cret-2", "s3cret-3")))
+
+    def start(a):
+        return mortar(*agent_args(mission, a, ports, tmp_path / "out", "tls",
+                                  ("--zenoh", str(secure_config(tmp_path, a, passwords[a])),
+                                   "--join-s", "40")))
+    procs = {"uav1": start("uav1")}                 # waits for its team, token up
     outsiders = []
     try:
         # a peer without TLS, and one with TLS and a wrong password, see nobody
@@ -302,6 +305,7 @@ def test_tls_with_user_password_on_loopback(tmp_path):
                        config=str(secure_config(tmp_path, "monitor", "s3cret-m")))
         outsiders.append(good)
         assert good.wait_event("join", "uav1", 0, 20) is not None
+        procs.update({a: start(a) for a in team[1:]})
         results = {a: p.communicate(timeout=50) + (p.returncode,) for a, p in procs.items()}
         for a, (_out, err, code) in results.items():
             assert code == 0, f"{a}: {err}"

@@ -213,6 +213,8 @@ def test_an_agent_that_leaves_is_named_at_once(mission1):
     try:
         transports = {a: team.agent(a) for a in ("uav1", "uav2")}
         _t, ghost = team.agent("ugv1")
+        for _t, live in transports.values():             # both see the whole team first
+            assert live.wait(lambda alive: len(alive) == 3, 10)
         threading.Timer(1.0, ghost.close).start()       # its token goes, it never spoke
         started = time.monotonic()
         out, errors = run_threads(problem, transports,

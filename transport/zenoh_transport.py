@@ -104,7 +104,7 @@ def zenoh_config(settings: ZenohSettings):
             config.insert_json5("connect/endpoints", json.dumps(list(settings.connect)))
     except Exception as exc:  # noqa: BLE001 - zenoh raises its own ZError / ValueError
         where = settings.config_file or "the Zenoh settings"
-        raise TransportError(f"{where}: {exc}") from None
+        raise TransportError(f"{where}: {_plain(exc)}") from None
     return config
 
 
@@ -123,7 +123,12 @@ def open_session(settings: ZenohSettings):
     try:
         return zenoh.open(config)
     except Exception as exc:  # noqa: BLE001
-        raise TransportError(f"cannot open the Zenoh session: {exc}") from None
+        raise TransportError(f"cannot open the Zenoh session: {_plain(exc)}") from None
+
+
+def _plain(exc: Exception) -> str:
+    """Zenoh's error text without the Rust source location it appends."""
+    return re.sub(r"\s+at \S+\.rs:\d+\.?", "", str(exc)).strip()
 
 
 def new_session_id() -> str:

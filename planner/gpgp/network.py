@@ -93,7 +93,7 @@ def plan_agent(problem: Problem, agent_id: str, transport, liveness, params: Gpg
     team = tuple(sorted(a.id for a in problem.agents))
     cpu0 = _cpu()
     t_join = time.monotonic()
-    sessions = _join(team, liveness, net.join_s)
+    sessions = _join(agent_id, team, liveness, net.join_s)
     for peer, session in sessions.items():
         if peer != agent_id:
             transport.admit(peer, session)
@@ -148,7 +148,7 @@ def plan_agent(problem: Problem, agent_id: str, transport, liveness, params: Gpg
                         _cpu() - cpu0, list(transport.refused))
 
 
-def _join(team: tuple[str, ...], liveness, timeout: float) -> dict[str, str]:
+def _join(me: str, team: tuple[str, ...], liveness, timeout: float) -> dict[str, str]:
     """Every member's one session, once all tokens are up; error naming who is missing."""
     ok = liveness.wait(lambda alive: all(len(alive.get(a, ())) == 1 for a in team), timeout)
     alive = liveness.alive()
@@ -160,7 +160,7 @@ def _join(team: tuple[str, ...], liveness, timeout: float) -> dict[str, str]:
             why.append(f"no liveliness token from {', '.join(missing)}")
         if twice:
             why.append(f"several processes claim {'; '.join(twice)}")
-        raise NetworkPlanningError(f"the team did not assemble within {timeout:g} s: "
+        raise NetworkPlanningError(f"{me}: the team did not assemble within {timeout:g} s: "
                                    + "; ".join(why))
     return {a: alive[a][0] for a in team}
 
