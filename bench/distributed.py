@@ -15,6 +15,7 @@ this process connected to it records when the token's DELETE arrives after `kill
 from __future__ import annotations
 
 import json
+import math
 import signal
 import subprocess
 import sys
@@ -83,15 +84,11 @@ def in_process(runs: int) -> tuple[list[PlanRow], tuple]:
         u = os.times()
         key = _comparable(plan_to_dict(plan))
         reference = reference or key
-        rows.append(PlanRow("in-process", k, plan.metrics.planning_time_s, math_nan(),
+        rows.append(PlanRow("in-process", k, plan.metrics.planning_time_s, math.nan,
                             u.user + u.system - t.user - t.system, result.info["messages"],
                             result.info["messages"], wired.info["bytes"], 0, 0,
                             key == reference))
     return rows, reference
-
-
-def math_nan() -> float:
-    return float("nan")
 
 
 def over_zenoh(runs: int, reference: tuple) -> list[PlanRow]:
@@ -156,7 +153,7 @@ def liveness(runs: int) -> list[LiveRow]:
                     sent = time.monotonic()
                     proc.send_signal(sig)
                     left = _wait(live, "leave", n, 15)
-                    rows.append(LiveRow(sig_name, k, left.mono_time - sent if left else math_nan()))
+                    rows.append(LiveRow(sig_name, k, left.mono_time - sent if left else math.nan))
                 finally:
                     if sig == signal.SIGSTOP:
                         proc.send_signal(signal.SIGCONT)

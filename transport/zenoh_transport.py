@@ -186,10 +186,10 @@ class ZenohTransport(Transport):
         """Accept `agent`'s messages from `session_id` only (its current life)."""
         self.admitted[agent] = session_id
 
-    def send(self, message: Any, to: str, retry: bool = False) -> None:
+    def send(self, message: Any, to: str) -> None:
         if to not in self.team:
             raise TransportError(f"{self.id} sent {type(message).__name__} to unknown agent {to}")
-        self._put(f"{self._to_base}/{to}/{self.id}", message, (to,), retry)
+        self._put(f"{self._to_base}/{to}/{self.id}", message, (to,), False)
 
     def broadcast(self, message: Any) -> None:
         self._last = message
