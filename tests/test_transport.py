@@ -12,7 +12,7 @@ import pytest
 
 from conftest import MISSIONS
 from planner.gpgp import transport as gpgp_transport
-from planner.gpgp.messages import Hello, Commitments
+from planner.gpgp.messages import Commitments, Hello, Schedules
 from planner.mission import load_mission
 from planner.problem import derive_problem
 from planner.solvers import SolveOptions, plan_mission
@@ -161,12 +161,12 @@ def test_lost_and_late_messages_cost_retries_not_the_plan(mission1):
     reference, _ = plan_mission(mission1, "gpgp", SolveOptions())
     team = Team("t-loss", [a.id for a in problem.agents])
     try:
-        seen = {"hello": 0}
+        seen = {}
 
-        def drop(m):                       # uav2 loses its Hello and its commit round 2
-            if isinstance(m, Hello):
-                seen["hello"] += 1
-                return seen["hello"] == 1
+        def drop(m):             # uav2 loses its Hello, commit round 2 and final schedule
+            if isinstance(m, (Hello, Schedules)):
+                seen[type(m).__name__] = seen.get(type(m).__name__, 0) + 1
+                return seen[type(m).__name__] == 1
             return isinstance(m, Commitments) and m.round == 2
 
         transports = {"uav1": team.agent("uav1"),
@@ -179,7 +179,7 @@ def test_lost_and_late_messages_cost_retries_not_the_plan(mission1):
         team.close()
     assert errors == {}
     t = {a: transports[a][0] for a in transports}
-    assert t["uav2"].dropped == 2 and t["ugv1"].delayed == 1
+    assert t["uav2"].dropped == 3 and t["ugv1"].delayed == 1
     assert sum(x.stats["retries"] for x in t.values()) >= 2
     assert sum(x.stats["answers"] for x in t.values()) >= 1
     assert sum(x.stats["duplicates"] for x in t.values()) >= 1     # the late one came too
