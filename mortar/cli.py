@@ -11,7 +11,7 @@ from planner.fields import InputError
 
 # Each module has register(subparsers); a subcommand's handler returns the exit code.
 COMMAND_MODULES = ("planner.cli", "bench.cli", "sitl_mock.cli", "executive.cli",
-                   "executive.keys")
+                   "executive.keys", "mortar.agent")
 
 
 def _available(module: str) -> bool:
