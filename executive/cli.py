@@ -27,6 +27,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="run the plan clock at the vehicles' rate (from their time_boot_ms), "
                         "e.g. against a SITL running sped up")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
+    add_view_flags(p)
     p.set_defaults(handler=cmd_run)
 
     d = sub.add_parser("demo", help="plan a mission, fly it in the SITL mock, check the wall",
@@ -46,7 +47,18 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "config's)")
     d.add_argument("--solver", default="gpgp", help="planner engine (default gpgp)")
     d.add_argument("--quiet", action="store_true", help="no progress lines")
+    add_view_flags(d)
     d.set_defaults(handler=cmd_demo)
+
+
+def add_view_flags(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--view", default=None, metavar="[HOST:]PORT",
+                   help="serve a live web view of the run (map, wall, Gantt, events) on "
+                        "HOST:PORT (host default 127.0.0.1; port 0 picks a free one); after "
+                        "the run it keeps serving until Ctrl-C")
+    p.add_argument("--view-linger", type=float, default=None, metavar="SECONDS",
+                   help="with --view: after the run, serve this many seconds more, then exit "
+                        "(default: until Ctrl-C)")
 
 
 def _say(text: str) -> None:
@@ -97,7 +109,7 @@ def _find_mission(plan, given: str | None):
 
 def cmd_run(args: argparse.Namespace) -> int:
     from executive.clock import VehicleClock, WallClock
-    from executive.mission_run import fly_plan, print_summary
+    from executive.mission_run import fly_plan
     from mortar.paths import AGENTS
     from planner.plan import read_plan
 
@@ -108,10 +120,34 @@ def cmd_run(args: argparse.Namespace) -> int:
         _say("note: mission file not found or changed since planning: geofence check off, "
              "brick heights 0.2 m")
     clock = VehicleClock() if args.vehicle_clock else WallClock()
-    result = fly_plan(plan, configs, clock, Path(args.output),
-                      fence_of(mission) if mission else None,
-                      heights_of(mission) if mission else None, _say, not args.quiet,
-                      loss_floor_wall_s=0.5 if args.vehicle_clock else 0.0)
+    view = _open_view(args, plan, mission)
+    try:
+        result = fly_plan(plan, configs, clock, Path(args.output),
+                          fence_of(mission) if mission else None,
+                          heights_of(mission) if mission else None, _say, not args.quiet,
+                          loss_floor_wall_s=0.5 if args.vehicle_clock else 0.0, view=view)
+        code = _print_run(result)
+        if view is not None:
+            view.linger(args.view_linger, _say)
+        return code
+    finally:
+        if view is not None:
+            view.close()
+
+
+def _open_view(args: argparse.Namespace, plan, mission):
+    if args.view is None:
+        return None
+    from executive.view.live import open_view
+    from executive.view.state import scene_of_mission, scene_of_plan
+
+    return open_view(args.view, scene_of_mission(mission) if mission else scene_of_plan(plan),
+                     _say)
+
+
+def _print_run(result) -> int:
+    from executive.mission_run import print_summary
+
     if result.refused:
         print(f"error: not started — {result.refused}", file=sys.stderr)
         return 2
@@ -126,4 +162,4 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
     return run_demo(args.mission, Path(args.output), speedup=args.speedup,
                     flavour=args.flavour, solver=args.solver, progress=not args.quiet,
-                    say=_say)
+                    say=_say, view=args.view, view_linger=args.view_linger)

@@ -11,6 +11,9 @@ from typing import Callable
 
 from executive.cli import fence_of, heights_of
 from executive.mission_run import RunResult, fly_plan, print_summary
+from executive.view.live import open_view
+from executive.view.server import parse_address
+from executive.view.state import scene_of_mission
 
 LOSS_FLOOR_WALL_S = 0.5    # link loss: 3 s of sim time, but at least this much wall time
 
@@ -33,7 +36,7 @@ def plan_for(mission, solver: str, say: Callable[[str], None]):
 def fly_in_mock(mission, plan, out_dir: Path | None, speedup: float = 5.0,
                 flavour: str | None = None, faults=None, progress: bool = True,
                 say: Callable[[str], None] = print, configs: dict | None = None,
-                unreachable: tuple[str, ...] = ()) -> RunResult:
+                unreachable: tuple[str, ...] = (), view=None) -> RunResult:
     """Fly `plan` in a fresh in-process Simulation of `mission`; returns the run result.
 
     The simulated vehicles take free UDP ports (so runs never collide with anything else on
@@ -57,23 +60,41 @@ def fly_in_mock(mission, plan, out_dir: Path | None, speedup: float = 5.0,
         def report() -> dict:
             return sim.world_report().to_dict()
         return fly_plan(plan, configs, sim.clock, out_dir, fence_of(mission), heights_of(mission),
-                        say, progress, report, loss_floor_wall_s=LOSS_FLOOR_WALL_S)
+                        say, progress, report, loss_floor_wall_s=LOSS_FLOOR_WALL_S, view=view)
 
 
 def run_demo(mission_path: str | None, out_dir: Path, speedup: float = 5.0,
              flavour: str | None = None, solver: str = "gpgp", progress: bool = True,
-             say: Callable[[str], None] = print) -> int:
+             say: Callable[[str], None] = print, view: str | None = None,
+             view_linger: float | None = None) -> int:
+    """view: `[HOST:]PORT` to serve the live web view on (None: none); it keeps serving
+    after the run for view_linger seconds (None: until Ctrl-C)."""
     from mortar.paths import DEFAULT_MISSION
     from planner.mission import load_mission
     from planner.plan import write_plan
 
     started = time.monotonic()
+    if view is not None:
+        parse_address(view)                 # a bad address is refused before anything runs
     mission = load_mission(mission_path or DEFAULT_MISSION)
     plan = plan_for(mission, solver, say)
     out_dir.mkdir(parents=True, exist_ok=True)
     write_plan(plan, out_dir / "plan.json")
-    say(f"starting the SITL mock ({flavour or 'per-config'} flavour) at {speedup:g}x speed-up")
-    result = fly_in_mock(mission, plan, out_dir, speedup, flavour, progress=progress, say=say)
+    live = open_view(view, scene_of_mission(mission), say) if view is not None else None
+    try:
+        say(f"starting the SITL mock ({flavour or 'per-config'} flavour) at {speedup:g}x speed-up")
+        result = fly_in_mock(mission, plan, out_dir, speedup, flavour, progress=progress, say=say,
+                             view=live)
+        code = _report(result, out_dir, started, say)
+        if live is not None:
+            live.linger(view_linger, say)
+        return code
+    finally:
+        if live is not None:
+            live.close()
+
+
+def _report(result: RunResult, out_dir: Path, started: float, say: Callable[[str], None]) -> int:
     wall_s = time.monotonic() - started
     if result.refused:
         say(f"demo failed: not started — {result.refused}")

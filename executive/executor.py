@@ -11,6 +11,7 @@ from typing import Callable
 from executive.events import Board
 from executive.log import ExecLog
 from executive.runner import ActionFailed, Context, Runner
+from executive.ticks import TickLateness
 from executive.uav import UavRunner
 from executive.ugv import UgvRunner
 from mavlink_iface.link import Clock, Link
@@ -31,6 +32,7 @@ class Outcome:
     duration_s: float = 0.0                 # plan clock at the end
     cpu_s: float = 0.0                      # CPU of the tick loop and the link threads
     wall_s: float = 0.0                     # wall seconds the execution took
+    ticks: TickLateness | None = None       # setpoint-tick lateness, one sample per tick
 
 
 def build_runners(plan: Plan, configs: dict[str, AgentConfig], links: dict[str, Link],
@@ -55,6 +57,7 @@ class Executive:
         self.ctx = Context(Board(), log, configs, dict(brick_heights or {}))
         self.runners = (runner_factory or build_runners)(plan, configs, links, self.ctx)
         self.stop_requested = ""
+        self.ticks = TickLateness(float(getattr(clock, "speedup", 1.0)))
 
     def run(self) -> Outcome:
         cpu0, wall0 = time.thread_time(), time.monotonic()
@@ -63,6 +66,7 @@ class Executive:
         rx1 = sum(getattr(link, "rx_cpu_s", 0.0) for link in self.links.values())
         out.cpu_s = time.thread_time() - cpu0 + rx1 - rx0
         out.wall_s = time.monotonic() - wall0
+        out.ticks = self.ticks
         return out
 
     def _run(self) -> Outcome:
@@ -88,6 +92,7 @@ class Executive:
                                                f"internal error: {exc!r}")
                         break
                     late = now - r.next_tick
+                    self.ticks.add(r.next_tick - t0, late)
                     r.next_tick += r.period
                     if r.next_tick < now - 2 * r.period:     # we fell behind: do not burst
                         r.next_tick = now + r.period

@@ -38,6 +38,7 @@ class ExecLog:
         self.path = Path(path) if path else None
         self._fh: IO[str] | None = None
         self.echo = echo                         # callable(Record) for progress output
+        self.listeners: list = []                # more callables(Record), e.g. the web view
         if self.path:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             self._fh = open(self.path, "w", encoding="utf-8")
@@ -52,6 +53,8 @@ class ExecLog:
             self._fh.flush()
         if self.echo:
             self.echo(rec)
+        for listener in self.listeners:
+            listener(rec)
         return rec
 
     def close(self) -> None:

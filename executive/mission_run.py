@@ -54,11 +54,13 @@ def fly_plan(plan: Plan, configs: dict[str, AgentConfig], clock: Clock, out_dir:
              fence: Fence | None = None, brick_heights: dict[str, float] | None = None,
              say: Callable[[str], None] = print, progress: bool = True,
              world_report: Callable[[], dict] | None = None,
-             loss_floor_wall_s: float = 0.0) -> RunResult:
+             loss_floor_wall_s: float = 0.0, view=None) -> RunResult:
     """Connect, preflight, execute; `world_report` (a simulator's) is folded into the summary.
 
     loss_floor_wall_s: a sped-up simulation's lower bound on link-loss detection, in wall
-    seconds (see Link)."""
+    seconds (see Link).  view: a live web view (executive.view.live.LiveView) to feed."""
+    if view is not None:
+        view.set_plan(plan)
     missing = [a for a in plan.agents if a not in configs]
     if missing:
         return RunResult(False, refused=f"no agent config for {', '.join(missing)}")
@@ -79,6 +81,8 @@ def fly_plan(plan: Plan, configs: dict[str, AgentConfig], clock: Clock, out_dir:
         if bad:
             reason = "; ".join(f"{c.agent}: {c.name} — {c.detail}" for c in bad)
             say(f"refusing to start: {reason}")
+            if view is not None:
+                view.finish(None, refused=reason)
             return RunResult(False, checks, refused=reason)
         log_path = out_dir / "execution.jsonl" if out_dir else None
         log = ExecLog(log_path, progress_printer(say) if progress else None)
@@ -86,6 +90,9 @@ def fly_plan(plan: Plan, configs: dict[str, AgentConfig], clock: Clock, out_dir:
             files["log"] = log_path
         say("all preflight checks passed: executing the plan")
         executive = Executive(plan, configs, links, clock, log, brick_heights, say)
+        if view is not None:
+            log.listeners.append(view.on_record)
+            view.attach(executive)
         outcome = executive.run()
         log.close()
         wall = world_report() if world_report else None
@@ -93,6 +100,9 @@ def fly_plan(plan: Plan, configs: dict[str, AgentConfig], clock: Clock, out_dir:
         if out_dir:
             files.update(write_outputs(plan, summary, out_dir, outcome))
         ok = outcome.ok and summary.ok and (wall is None or bool(wall.get("ok")))
+        if view is not None:
+            view.finish(summary.to_dict(), extra={"safe_state": outcome.safe_state,
+                                                  "tick_lateness": outcome.ticks.stats()})
         return RunResult(ok, checks, "", outcome, summary, files)
     finally:
         for link in links.values():
@@ -109,6 +119,8 @@ def write_outputs(plan: Plan, summary: Summary, out_dir: Path, outcome: Outcome
     d["safe_state"] = outcome.safe_state
     d["executive"] = {"cpu_s": round(outcome.cpu_s, 3), "wall_s": round(outcome.wall_s, 3),
                       "vehicles": len(plan.agents)}
+    if outcome.ticks is not None:
+        d["executive"]["tick_lateness"] = outcome.ticks.stats()
     files["summary"] = out_dir / "summary.json"
     files["summary"].write_text(json.dumps(d, indent=1) + "\n", encoding="utf-8")
     files["gantt_plan"] = draw_gantt(plan, out_dir / "gantt-plan.png")

@@ -10,7 +10,8 @@ import sys
 from planner.fields import InputError
 
 # Each module has register(subparsers); a subcommand's handler returns the exit code.
-COMMAND_MODULES = ("planner.cli", "bench.cli", "sitl_mock.cli", "executive.cli")
+COMMAND_MODULES = ("planner.cli", "bench.cli", "sitl_mock.cli", "executive.cli",
+                   "executive.view.cli")
 
 
 def _available(module: str) -> bool:
