@@ -60,6 +60,20 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="markdown file whose scaling section is rewritten (default: print only)")
     s.set_defaults(handler=cmd_scaling)
 
+    v = bsub.add_parser("view-load", help="setpoint-tick lateness with and without view clients",
+                        description="One demo run in the SITL mock with the live web view on: "
+                                    "setpoint-tick lateness with no client, then with N "
+                                    "clients (Chromium pages or SSE readers) connected.")
+    v.add_argument("mission", nargs="?", default=None, metavar="MISSION",
+                   help="mission file (default paper_mission1)")
+    v.add_argument("--speedup", type=float, default=5.0, help="default 5")
+    v.add_argument("--clients", type=int, default=3, help="default 3")
+    v.add_argument("--clients-kind", choices=("chromium", "sse"), default="chromium",
+                   help="real Chromium pages (default) or plain server-sent-event readers")
+    v.add_argument("--out", default=None, metavar="MD",
+                   help="markdown file whose view section is rewritten (default: print only)")
+    v.set_defaults(handler=cmd_view_load)
+
 
 def _ints(text: str, flag: str) -> list[int]:
     try:
@@ -119,3 +133,13 @@ def cmd_scaling(args: argparse.Namespace) -> int:
                             command=_command())
     except ValueError as exc:
         raise InputError([Problem("--solvers", str(exc))]) from None
+
+
+def cmd_view_load(args: argparse.Namespace) -> int:
+    from bench import view_load
+
+    if args.clients < 1 or not args.speedup > 0:
+        raise InputError([Problem("--clients/--speedup", "need at least 1 client and a "
+                                                         "positive speed-up")])
+    return view_load.main(args.mission, args.speedup, args.clients, args.clients_kind,
+                          args.out, _command())

@@ -21,20 +21,17 @@ function colourOf(agent) {
 }
 
 // ---------------------------------------------------------------------------------------- map
-function mapBounds(scene, vehicles) {
-  // what matters (piles, wall, homes, vehicles and their tracks) with a margin, inside the arena
+function mapBounds(scene) {
+  // what matters (piles, wall, homes) with a margin, inside the arena; fixed for a run so
+  // the static layer is drawn once
   const xs = [], ys = [];
   const add = (x, y) => { xs.push(x); ys.push(y); };
   for (const s of scene.wall.slots) add(s.centre[0], s.centre[1]);
   for (const p of scene.piles) for (const b of p.bricks) add(b[0], b[1]);
   for (const a of Object.values(scene.agents || {})) if (a.home) add(a.home[0], a.home[1]);
-  for (const v of vehicles) {
-    if (v.pos) add(v.pos[0], v.pos[1]);
-    for (const q of v.track) add(q[0], q[1]);
-  }
   const a = scene.arena;
   if (!xs.length) return a ? [a.x_min, a.y_min, a.x_max, a.y_max] : [-10, -10, 10, 10];
-  const m = 3;
+  const m = 4;
   let b = [Math.min(...xs) - m, Math.min(...ys) - m, Math.max(...xs) + m, Math.max(...ys) + m];
   if (a) b = [Math.max(b[0], a.x_min), Math.max(b[1], a.y_min), Math.min(b[2], a.x_max), Math.min(b[3], a.y_max)];
   return b;
@@ -46,12 +43,14 @@ function rotRect(cx, cy, len, wid, deg, attrs) {
     `transform="rotate(${-deg} ${cx} ${cy})" ${attrs}/>`;
 }
 
-function drawMap(st) {
-  const svg = $("map"), scene = st.scene;
-  const [x0, y0, x1, y1] = mapBounds(scene, st.vehicles);
+let mapScene = null, mapK = 0.05;
+
+function drawMapStatic(svg, scene) {
+  const [x0, y0, x1, y1] = mapBounds(scene);
   const pad = 1;
   svg.setAttribute("viewBox", `${x0 - pad} ${-y1 - pad} ${x1 - x0 + 2 * pad} ${y1 - y0 + 2 * pad}`);
-  const k = Math.max((x1 - x0 + 2 * pad) / (svg.clientWidth || 600), (y1 - y0 + 2 * pad) / (svg.clientHeight || 420));  // m per px
+  const k = mapK = Math.max((x1 - x0 + 2 * pad) / (svg.clientWidth || 600),
+    (y1 - y0 + 2 * pad) / (svg.clientHeight || 420));        // metres per screen pixel
   let out = '<g class="grid">';
   const step = (x1 - x0) > 60 ? 10 : 5;
   for (let x = Math.ceil(x0 / step) * step; x <= x1; x += step) out += `<line x1="${x}" y1="${-y1}" x2="${x}" y2="${-y0}"/>`;
@@ -66,23 +65,29 @@ function drawMap(st) {
       `fill="${COLOURS[p.colour] || "#999"}" fill-opacity=".55" stroke="#333" stroke-width="${0.3 * k}"`);
     out += `<text class="pile-label" x="${p.x}" y="${-p.y + 1.4}" font-size="${12 * k}" text-anchor="middle">${esc(p.colour)} pile</text>`;
   }
-  const states = {};
-  for (const s of st.slots) states[s.id] = s.state;
   const slots = scene.wall.slots;
   if (scene.wall.origin) {
     const h = scene.wall.heading_deg * Math.PI / 180, o = scene.wall.origin, L = scene.wall.length;
     out += `<line class="wall-line" x1="${o[0]}" y1="${-o[1]}" x2="${o[0] + L * Math.cos(h)}" y2="${-(o[1] + L * Math.sin(h))}"/>`;
   }
-  const topLayer = {};
-  for (const s of slots) topLayer[s.index + "/" + s.layer] = s;
-  for (const s of slots) {
-    const state = states[s.id] || "planned";
-    out += rotRect(s.centre[0], -s.centre[1], s.length, s.width, s.yaw_deg,
-      `class="slot map-slot ${state}" fill="${COLOURS[s.colour] || "#999"}" data-slot="${esc(s.id)}"`);
-  }
   if (slots.length) {
     const s0 = slots[0];
     out += `<text class="map-label" x="${s0.centre[0]}" y="${-s0.centre[1] + 1.2}" font-size="${12 * k}">wall</text>`;
+  }
+  svg.innerHTML = out + '<g id="map-dyn"></g>';
+}
+
+function drawMap(st) {
+  const svg = $("map"), scene = st.scene;
+  if (mapScene !== scene.mission || !$("map-dyn")) { drawMapStatic(svg, scene); mapScene = scene.mission; }
+  const k = mapK;
+  const states = {};
+  for (const s of st.slots) states[s.id] = s.state;
+  let out = "";
+  for (const s of scene.wall.slots) {
+    const state = states[s.id] || "planned";
+    out += rotRect(s.centre[0], -s.centre[1], s.length, s.width, s.yaw_deg,
+      `class="slot map-slot ${state}" fill="${COLOURS[s.colour] || "#999"}" data-slot="${esc(s.id)}"`);
   }
   for (const v of st.vehicles) {
     const c = colourOf(v.id);
@@ -105,7 +110,7 @@ function drawMap(st) {
       `<text class="map-label" x="${1.6 * r}" y="${-1.2 * r}" font-size="${12 * k}">${esc(v.id)}${v.carrying ? " · " + esc(v.carrying) : ""}</text>` +
       `<title>${esc(v.id)} ${esc(v.mode)} z=${fmt(v.pos[2])} m</title></g>`;
   }
-  svg.innerHTML = out;
+  $("map-dyn").innerHTML = out;
 }
 
 // --------------------------------------------------------------------------------------- wall
@@ -140,6 +145,8 @@ function niceStep(span) {
   return 10 * p;
 }
 
+let ganttKey = "";
+
 function drawGantt(st) {
   const svg = $("gantt");
   const width = Math.max(600, svg.clientWidth || 900);
@@ -147,43 +154,53 @@ function drawGantt(st) {
   for (const p of st.plans) for (const b of p.bars) if (!agents.includes(b.agent)) agents.push(b.agent);
   for (const v of st.vehicles) if (!agents.includes(v.id)) agents.push(v.id);
   const lanes = st.plans.length + 1, lane = 14, rowH = lanes * lane + 10, left = 60, top = 18;
-  let tMax = st.t;
-  for (const p of st.plans) for (const b of p.bars) tMax = Math.max(tMax, b.end);
+  let planEnd = 0;
+  for (const p of st.plans) for (const b of p.bars) planEnd = Math.max(planEnd, b.end);
+  let tMax = Math.max(st.t, planEnd);
   for (const e of st.executed) tMax = Math.max(tMax, e.end ?? st.t);
-  tMax = Math.max(10, tMax * 1.02);
+  // the time axis grows in steps of 10 % so the static layer is redrawn rarely
+  tMax = Math.max(10, planEnd * 1.02, Math.ceil(tMax / (planEnd * 0.1 || 10)) * (planEnd * 0.1 || 10));
   const xs = (t) => left + (t / tMax) * (width - left - 10);
   const height = top + agents.length * rowH + 6;
-  svg.setAttribute("viewBox", `0 0 ${width} ${height}`);
-  svg.style.height = height + "px";
-  let out = '<g class="axis">';
-  const step = niceStep(tMax);
-  for (let t = 0; t <= tMax; t += step) {
-    out += `<line x1="${xs(t)}" y1="${top - 4}" x2="${xs(t)}" y2="${height}"/><text x="${xs(t) + 2}" y="${top - 6}">${t.toFixed(0)} s</text>`;
-  }
-  out += "</g>";
-  agents.forEach((agent, i) => {
-    const y0 = top + i * rowH;
-    out += `<text class="row-label" x="4" y="${y0 + rowH / 2}">${esc(agent)}</text>`;
-    st.plans.forEach((p, k) => {
-      const y = y0 + k * lane, old = k < st.plans.length - 1 ? " old" : "";
-      if (st.plans.length > 1) out += `<text class="lane-label" x="${left - 22}" y="${y + 10}">v${p.version}</text>`;
-      for (const b of p.bars) if (b.agent === agent) {
-        out += `<rect class="bar plan ${b.action}${old}" data-id="${esc(b.id)}" x="${xs(b.start)}" y="${y + 1}" ` +
-          `width="${Math.max(1, xs(b.end) - xs(b.start))}" height="${lane - 2}"><title>planned ${esc(b.id)}: ${fmt(b.start)}–${fmt(b.end)} s</title></rect>`;
-      }
+  const key = [width, tMax, st.plans.length, agents.join(",")].join("|");
+  if (key !== ganttKey || !$("gantt-dyn")) {
+    ganttKey = key;
+    svg.setAttribute("viewBox", `0 0 ${width} ${height}`);
+    svg.style.height = height + "px";
+    let out = '<g class="axis">';
+    const step = niceStep(tMax);
+    for (let t = 0; t <= tMax; t += step) {
+      out += `<line x1="${xs(t)}" y1="${top - 4}" x2="${xs(t)}" y2="${height}"/><text x="${xs(t) + 2}" y="${top - 6}">${t.toFixed(0)} s</text>`;
+    }
+    out += "</g>";
+    agents.forEach((agent, i) => {
+      const y0 = top + i * rowH;
+      out += `<text class="row-label" x="4" y="${y0 + rowH / 2}">${esc(agent)}</text>`;
+      st.plans.forEach((p, k) => {
+        const y = y0 + k * lane, old = k < st.plans.length - 1 ? " old" : "";
+        if (st.plans.length > 1) out += `<text class="lane-label" x="${left - 22}" y="${y + 10}">v${p.version}</text>`;
+        for (const b of p.bars) if (b.agent === agent) {
+          out += `<rect class="bar plan ${b.action}${old}" data-id="${esc(b.id)}" x="${xs(b.start)}" y="${y + 1}" ` +
+            `width="${Math.max(1, xs(b.end) - xs(b.start))}" height="${lane - 2}"><title>planned ${esc(b.id)}: ${fmt(b.start)}–${fmt(b.end)} s</title></rect>`;
+        }
+      });
+      out += `<text class="lane-label" x="${left - 22}" y="${y0 + st.plans.length * lane + 10}">exec</text>`;
+      out += `<line x1="${left}" y1="${y0 + rowH - 4}" x2="${width}" y2="${y0 + rowH - 4}" stroke="#eee"/>`;
     });
-    const ye = y0 + st.plans.length * lane;
-    out += `<text class="lane-label" x="${left - 22}" y="${ye + 10}">exec</text>`;
+    svg.innerHTML = out + '<g id="gantt-dyn"></g>';
+  }
+  let out = "";
+  agents.forEach((agent, i) => {
+    const ye = top + i * rowH + st.plans.length * lane;
     for (const e of st.executed) if (e.agent === agent) {
       const end = e.end ?? st.t, running = e.end === null || e.end === undefined;
       out += `<rect class="bar exec ${e.action} ${running ? "running" : ""} ${e.status === "failed" ? "failed" : ""}" ` +
         `data-id="${esc(e.id)}" x="${xs(e.start)}" y="${ye + 1}" width="${Math.max(1, xs(end) - xs(e.start))}" height="${lane - 2}">` +
         `<title>executed ${esc(e.id)}: ${fmt(e.start)}–${running ? "…" : fmt(e.end)} s (${esc(e.status)})</title></rect>`;
     }
-    out += `<line x1="${left}" y1="${y0 + rowH - 4}" x2="${width}" y2="${y0 + rowH - 4}" stroke="#eee"/>`;
   });
   out += `<line class="now-line" x1="${xs(st.t)}" y1="${top - 4}" x2="${xs(st.t)}" y2="${height}"><title>now: ${fmt(st.t)} s</title></line>`;
-  svg.innerHTML = out;
+  $("gantt-dyn").innerHTML = out;
 }
 
 // ---------------------------------------------------------------------------- vehicles, events
@@ -202,7 +219,13 @@ function drawVehicles(st) {
   document.querySelector("#vehicles tbody").innerHTML = rows.join("");
 }
 
+let eventsKey = "";
+
 function drawEvents(st) {
+  const lastEvent = st.events[st.events.length - 1];
+  const key = st.events.length + "|" + (lastEvent ? lastEvent.t + lastEvent.event : "");
+  if (key === eventsKey) return;
+  eventsKey = key;
   const items = st.events.slice(-200).reverse().map((e) =>
     `<li class="${esc(e.event)}"><span class="t">${fmt(e.t)} s</span> <b>${esc(e.agent || "run")}</b> ` +
     `${esc(e.event.replace("_", " "))} ${esc(e.action)} ${esc(e.detail)}</li>`);
@@ -256,7 +279,15 @@ function drawHeader(st) {
   }
 }
 
+let pending = null;
+
 function render(st) {
+  // draw at most once per frame, the latest state only
+  if (pending === null) requestAnimationFrame(() => { const s = pending; pending = null; draw(s); });
+  pending = st;
+}
+
+function draw(st) {
   last = st;
   drawHeader(st);
   drawMap(st);
@@ -315,7 +346,7 @@ function replay(meta) {
   show();
 }
 
-window.addEventListener("resize", () => { if (last) drawGantt(last); });
+window.addEventListener("resize", () => { if (last) { mapScene = null; ganttKey = ""; draw(last); } });
 fetch("meta").then((r) => r.json()).then((meta) => {
   if (meta.mode === "replay") replay(meta); else live();
 }).catch(() => { $("link-status").textContent = "no server"; });

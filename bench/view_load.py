@@ -1,0 +1,209 @@
+"""`mortar bench view-load`: does serving the web view disturb the executive's setpoint
+timing?  One demo run in the SITL mock with the live view on; the setpoint-tick lateness
+(how late each runner tick ran against its schedule) is compared between a phase with no
+client and a phase with N clients connected (real Chromium pages, or plain SSE readers),
+in the same run.  The clients run in a separate process, as a browser would.
+"""
+
+from __future__ import annotations
+
+import os
+import resource
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+from bench.report import machine, update_section
+
+SECTION = "view"
+CHROMIUM = "/usr/bin/chromium"
+CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
+                 "--no-first-run", "--disable-background-networking",
+                 "--disable-component-update", "--disable-sync"]
+BASELINE = (0.05, 0.40)        # fractions of the planned makespan: no client
+LOAD_FROM, LOAD_TO = 0.45, 0.92  # clients connect at LOAD_FROM, leave at LOAD_TO
+
+
+def _clients_chromium(url: str, n: int) -> None:
+    from playwright.sync_api import sync_playwright
+
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(0))
+    with sync_playwright() as p:
+        ctx = p.chromium.launch_persistent_context(
+            tempfile.mkdtemp(prefix="mortar-view-bench-"), executable_path=CHROMIUM,
+            args=CHROMIUM_ARGS, headless=True, viewport={"width": 1400, "height": 1000})
+        try:
+            pages = [ctx.new_page() for _ in range(n)]
+            for page in pages:
+                page.goto(url)
+            print("clients ready", flush=True)
+            end = time.monotonic() + 900
+            while time.monotonic() < end:
+                pages[0].wait_for_timeout(500)
+        finally:
+            ctx.close()
+
+
+def _clients_sse(url: str, n: int) -> None:
+    import http.client
+    from urllib.parse import urlparse
+
+    u = urlparse(url)
+    got = [0] * n
+
+    def read(k: int) -> None:
+        c = http.client.HTTPConnection(u.hostname, u.port, timeout=60)
+        c.request("GET", "/events")
+        r = c.getresponse()
+        while True:
+            line = r.readline()
+            if not line:
+                return
+            if line.startswith(b"data:"):
+                got[k] += 1
+
+    for k in range(n):
+        threading.Thread(target=read, args=(k,), daemon=True).start()
+    print("clients ready", flush=True)
+    time.sleep(900)
+
+
+def _stats_line(name: str, s: dict) -> str:
+    if not s.get("count"):
+        return f"| {name} | 0 | – | – | – |"
+    return (f"| {name} | {s['count']} | {s['median_wall_ms']:.2f} | {s['p99_wall_ms']:.2f} | "
+            f"{s['max_wall_ms']:.1f} |")
+
+
+def main(mission_path: str | None = None, speedup: float = 5.0, clients: int = 3,
+         kind: str = "chromium", out: str | None = None, command: str = "") -> int:
+    from executive.demo import fly_in_mock, plan_for
+    from executive.view.live import LiveView
+    from executive.view.state import scene_of_mission
+    from mortar.paths import DEFAULT_MISSION
+    from planner.mission import load_mission
+
+    if kind == "chromium" and not Path(CHROMIUM).exists():
+        print(f"error: {CHROMIUM} not found (apt-get install chromium), or use --clients-kind sse",
+              file=sys.stderr)
+        return 2
+    mission = load_mission(mission_path or DEFAULT_MISSION)
+    plan = plan_for(mission, "gpgp", lambda s: None)
+    D = plan.metrics.makespan_s
+    view = LiveView(scene_of_mission(mission)).start()
+    result: dict = {}
+
+    def fly() -> None:
+        with tempfile.TemporaryDirectory() as tmp:
+            result["run"] = fly_in_mock(mission, plan, Path(tmp), speedup, progress=False,
+                                        say=lambda s: None, view=view)
+
+    flight = threading.Thread(target=fly, name="flight", daemon=True)
+    flight.start()
+
+    def plan_time() -> float:
+        return view.state.t
+
+    def wait_plan_time(t: float) -> bool:
+        while flight.is_alive() and plan_time() < t:
+            time.sleep(0.05)
+        return flight.is_alive()
+
+    child = None
+    t_on = t_off = None
+    cpu: dict[str, float] = {}
+
+    def mark(name: str) -> None:
+        t = os.times()
+        cpu[name] = t.user + t.system
+        cpu[name + "_wall"] = time.monotonic()
+
+    try:
+        if wait_plan_time(BASELINE[0] * D):
+            mark("base0")
+        if wait_plan_time(BASELINE[1] * D):
+            mark("base1")
+        if wait_plan_time(LOAD_FROM * D):
+            child = subprocess.Popen(
+                [sys.executable, "-m", "bench.view_load", f"--child-{kind}", view.url,
+                 str(clients)], stdout=subprocess.PIPE, text=True)
+            child.stdout.readline()                       # "clients ready"
+            deadline = time.monotonic() + 30
+            while view.hub.clients < clients and time.monotonic() < deadline:
+                time.sleep(0.05)
+            t_on = plan_time() + 0.5 * speedup            # a margin: the view lags by <= 0.2 s
+            mark("load0")
+            if wait_plan_time(LOAD_TO * D):
+                t_off = plan_time()
+                mark("load1")
+        connected = view.hub.clients
+    finally:
+        if child is not None:
+            child.terminate()
+            try:
+                child.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                child.kill()
+        flight.join(timeout=600)
+        view.close()
+    kids = resource.getrusage(resource.RUSAGE_CHILDREN)
+
+    def share(a: str, b: str) -> str:
+        if a not in cpu or b not in cpu:
+            return "–"
+        return f"{100 * (cpu[b] - cpu[a]) / max(1e-9, cpu[b + '_wall'] - cpu[a + '_wall']):.0f} %"
+    run = result.get("run")
+    if run is None or run.outcome is None:
+        print("error: the run did not complete", file=sys.stderr)
+        return 1
+    ticks = run.outcome.ticks
+    base = ticks.stats(BASELINE[0] * D, BASELINE[1] * D)
+    load = ticks.stats(t_on, t_off) if t_on is not None and t_off is not None else {"count": 0}
+    whole = ticks.stats()
+    update_bytes = len(view.hub.data)
+    body = "\n".join([
+        f"## Web view: setpoint-tick lateness with and without {clients} clients",
+        "",
+        f"Measured {time.strftime('%Y-%m-%d')} on {machine()}, by `{command or 'mortar bench view-load'}`.",
+        f"One run of {mission.name} in the SITL mock at {speedup:g}x with the live view on "
+        f"(5 Hz updates, {update_bytes / 1000:.0f} kB of JSON each at the end); "
+        f"{clients} {'Chromium pages' if kind == 'chromium' else 'SSE readers'} "
+        f"({connected} connected) from plan time {t_on or 0:.0f} s to {t_off or 0:.0f} s, none "
+        f"from {BASELINE[0] * D:.0f} s to {BASELINE[1] * D:.0f} s. Lateness is how late a "
+        "runner's tick ran against its schedule, in wall milliseconds (plan-clock lateness / "
+        "speed-up); a setpoint period is "
+        f"{1000 / 20 / speedup:.0f} ms of wall time at 20 Hz and {speedup:g}x.",
+        "",
+        "| phase | ticks | median ms | p99 ms | max ms |",
+        "|---|---|---|---|---|",
+        _stats_line("no client", base),
+        _stats_line(f"{clients} clients", load),
+        _stats_line("whole run", whole),
+        "",
+        f"CPU of this process (executive, SITL mock, view, server), in % of one core: "
+        f"{share('base0', 'base1')} with no client, {share('load0', 'load1')} with "
+        f"{clients} clients; the clients' own processes used "
+        f"{kids.ru_utime + kids.ru_stime:.1f} s of CPU in all.",
+        "",
+        f"Run result: {'wall right' if run.ok else 'NOT right'}, "
+        f"{run.summary.bricks_placed_count}/{run.summary.bricks_planned} bricks"
+        + (f" (failure: {run.summary.failure})" if run.summary.failure else "") + "; view thread "
+        f"CPU {view.cpu_s:.2f} s for {view.updates} updates.",
+    ])
+    print(body)
+    if out:
+        update_section(SECTION, body, out)
+        print(f"updated section '{SECTION}' of {out}", file=sys.stderr)
+    return 0 if run.ok else 1
+
+
+if __name__ == "__main__":
+    if len(sys.argv) == 4 and sys.argv[1] in ("--child-chromium", "--child-sse"):
+        (_clients_chromium if sys.argv[1] == "--child-chromium" else _clients_sse)(
+            sys.argv[2], int(sys.argv[3]))
+        raise SystemExit(0)
+    raise SystemExit("run it as: mortar bench view-load")
