@@ -68,6 +68,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="mission file (default paper_mission1)")
     v.add_argument("--speedup", type=float, default=5.0, help="default 5")
     v.add_argument("--clients", type=int, default=3, help="default 3")
+    v.add_argument("--repeat", type=int, default=1, metavar="N",
+                   help="runs, each with both phases (default 1)")
     v.add_argument("--clients-kind", choices=("chromium", "sse"), default="chromium",
                    help="real Chromium pages (default) or plain server-sent-event readers")
     v.add_argument("--out", default=None, metavar="MD",
@@ -138,8 +140,9 @@ def cmd_scaling(args: argparse.Namespace) -> int:
 def cmd_view_load(args: argparse.Namespace) -> int:
     from bench import view_load
 
-    if args.clients < 1 or not args.speedup > 0:
-        raise InputError([Problem("--clients/--speedup", "need at least 1 client and a "
-                                                         "positive speed-up")])
+    if args.clients < 1 or args.repeat < 1 or not args.speedup > 0:
+        raise InputError([Problem("--clients/--repeat/--speedup", "need at least 1 client, "
+                                                                  "1 run and a positive "
+                                                                  "speed-up")])
     return view_load.main(args.mission, args.speedup, args.clients, args.clients_kind,
-                          args.out, _command())
+                          args.out, _command(), args.repeat)

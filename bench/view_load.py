@@ -79,20 +79,13 @@ def _stats_line(name: str, s: dict) -> str:
             f"{s['max_wall_ms']:.1f} |")
 
 
-def main(mission_path: str | None = None, speedup: float = 5.0, clients: int = 3,
-         kind: str = "chromium", out: str | None = None, command: str = "") -> int:
-    from executive.demo import fly_in_mock, plan_for
+def one_run(mission, plan, speedup: float, clients: int, kind: str) -> dict:
+    """One demo run with the view on: tick lateness and CPU with no client, then with
+    `clients` clients connected."""
+    from executive.demo import fly_in_mock
     from executive.view.live import LiveView
     from executive.view.state import scene_of_mission
-    from mortar.paths import DEFAULT_MISSION
-    from planner.mission import load_mission
 
-    if kind == "chromium" and not Path(CHROMIUM).exists():
-        print(f"error: {CHROMIUM} not found (apt-get install chromium), or use --clients-kind sse",
-              file=sys.stderr)
-        return 2
-    mission = load_mission(mission_path or DEFAULT_MISSION)
-    plan = plan_for(mission, "gpgp", lambda s: None)
     D = plan.metrics.makespan_s
     view = LiveView(scene_of_mission(mission)).start()
     result: dict = {}
@@ -122,6 +115,8 @@ def main(mission_path: str | None = None, speedup: float = 5.0, clients: int = 3
         cpu[name] = t.user + t.system
         cpu[name + "_wall"] = time.monotonic()
 
+    kids0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    connected = 0
     try:
         if wait_plan_time(BASELINE[0] * D):
             mark("base0")
@@ -150,55 +145,90 @@ def main(mission_path: str | None = None, speedup: float = 5.0, clients: int = 3
                 child.kill()
         flight.join(timeout=600)
         view.close()
-    kids = resource.getrusage(resource.RUSAGE_CHILDREN)
+    kids1 = resource.getrusage(resource.RUSAGE_CHILDREN)
 
-    def share(a: str, b: str) -> str:
+    def share(a: str, b: str) -> float | None:
         if a not in cpu or b not in cpu:
-            return "–"
-        return f"{100 * (cpu[b] - cpu[a]) / max(1e-9, cpu[b + '_wall'] - cpu[a + '_wall']):.0f} %"
+            return None
+        return 100 * (cpu[b] - cpu[a]) / max(1e-9, cpu[b + "_wall"] - cpu[a + "_wall"])
+
     run = result.get("run")
     if run is None or run.outcome is None:
-        print("error: the run did not complete", file=sys.stderr)
-        return 1
+        return {"ok": False, "error": "the run did not complete"}
     ticks = run.outcome.ticks
-    base = ticks.stats(BASELINE[0] * D, BASELINE[1] * D)
-    load = ticks.stats(t_on, t_off) if t_on is not None and t_off is not None else {"count": 0}
-    whole = ticks.stats()
-    update_bytes = len(view.hub.data)
+    return {"ok": run.ok, "run": run, "connected": connected, "t_on": t_on, "t_off": t_off,
+            "base": ticks.stats(BASELINE[0] * D, BASELINE[1] * D),
+            "load": ticks.stats(t_on, t_off) if t_on is not None and t_off is not None
+            else {"count": 0},
+            "cpu_base": share("base0", "base1"), "cpu_load": share("load0", "load1"),
+            "clients_cpu_s": (kids1.ru_utime + kids1.ru_stime
+                              - kids0.ru_utime - kids0.ru_stime),
+            "bytes": len(view.hub.data), "view_cpu_s": view.cpu_s, "updates": view.updates}
+
+
+def _pct(x: float | None) -> str:
+    return "–" if x is None else f"{x:.0f} %"
+
+
+def main(mission_path: str | None = None, speedup: float = 5.0, clients: int = 3,
+         kind: str = "chromium", out: str | None = None, command: str = "",
+         repeat: int = 1) -> int:
+    from executive.demo import plan_for
+    from mortar.paths import DEFAULT_MISSION
+    from planner.mission import load_mission
+
+    if kind == "chromium" and not Path(CHROMIUM).exists():
+        print(f"error: {CHROMIUM} not found (apt-get install chromium), or use --clients-kind sse",
+              file=sys.stderr)
+        return 2
+    mission = load_mission(mission_path or DEFAULT_MISSION)
+    plan = plan_for(mission, "gpgp", lambda s: None)
+    D = plan.metrics.makespan_s
+    what = "Chromium pages" if kind == "chromium" else "SSE readers"
+    rows, notes, all_ok = [], [], True
+    for k in range(1, repeat + 1):
+        r = one_run(mission, plan, speedup, clients, kind)
+        if "run" not in r:
+            print(f"error: run {k}: {r['error']}", file=sys.stderr)
+            return 1
+        run = r["run"]
+        all_ok = all_ok and r["ok"]
+        rows.append(_stats_line(f"{k}: no client", r["base"]) + f" {_pct(r['cpu_base'])} |")
+        rows.append(_stats_line(f"{k}: {r['connected']} {what}", r["load"])
+                    + f" {_pct(r['cpu_load'])} |")
+        notes.append(f"run {k}: clients connected from plan time {r['t_on'] or 0:.0f} s to "
+                     f"{r['t_off'] or 0:.0f} s, their processes used {r['clients_cpu_s']:.1f} s "
+                     f"of CPU; {r['bytes'] / 1000:.0f} kB of JSON per update at the end, "
+                     f"{r['updates']} updates, view thread CPU {r['view_cpu_s']:.2f} s; "
+                     f"{'wall right' if r['ok'] else 'wall NOT right'}, "
+                     f"{run.summary.bricks_placed_count}/{run.summary.bricks_planned} bricks"
+                     + (f" (failure: {run.summary.failure})" if run.summary.failure else "")
+                     + ".")
     body = "\n".join([
-        f"## Web view: setpoint-tick lateness with and without {clients} clients",
+        f"## Web view: setpoint-tick lateness with and without {clients} {what}, {speedup:g}x",
         "",
-        f"Measured {time.strftime('%Y-%m-%d')} on {machine()}, by `{command or 'mortar bench view-load'}`.",
-        f"One run of {mission.name} in the SITL mock at {speedup:g}x with the live view on "
-        f"(5 Hz updates, {update_bytes / 1000:.0f} kB of JSON each at the end); "
-        f"{clients} {'Chromium pages' if kind == 'chromium' else 'SSE readers'} "
-        f"({connected} connected) from plan time {t_on or 0:.0f} s to {t_off or 0:.0f} s, none "
-        f"from {BASELINE[0] * D:.0f} s to {BASELINE[1] * D:.0f} s. Lateness is how late a "
-        "runner's tick ran against its schedule, in wall milliseconds (plan-clock lateness / "
-        "speed-up); a setpoint period is "
-        f"{1000 / 20 / speedup:.0f} ms of wall time at 20 Hz and {speedup:g}x.",
+        f"Measured {time.strftime('%Y-%m-%d')} on {machine()}, by "
+        f"`{command or 'mortar bench view-load'}`.",
+        f"Each run flies {mission.name} in the SITL mock at {speedup:g}x with the live view "
+        f"on (5 Hz updates): no client from plan time {BASELINE[0] * D:.0f} s to "
+        f"{BASELINE[1] * D:.0f} s, then {clients} {what} (a separate process). Lateness: how "
+        "late a runner's tick ran against its schedule, in wall milliseconds (plan-clock "
+        f"lateness / speed-up; a setpoint period is {1000 / 20 / speedup:.0f} ms of wall time "
+        f"at 20 Hz and {speedup:g}x). CPU: this process (executive, SITL mock, view, server) "
+        "in % of one core over the phase.",
         "",
-        "| phase | ticks | median ms | p99 ms | max ms |",
-        "|---|---|---|---|---|",
-        _stats_line("no client", base),
-        _stats_line(f"{clients} clients", load),
-        _stats_line("whole run", whole),
+        "| run: phase | ticks | median ms | p99 ms | max ms | CPU |",
+        "|---|---|---|---|---|---|",
+        *rows,
         "",
-        f"CPU of this process (executive, SITL mock, view, server), in % of one core: "
-        f"{share('base0', 'base1')} with no client, {share('load0', 'load1')} with "
-        f"{clients} clients; the clients' own processes used "
-        f"{kids.ru_utime + kids.ru_stime:.1f} s of CPU in all.",
-        "",
-        f"Run result: {'wall right' if run.ok else 'NOT right'}, "
-        f"{run.summary.bricks_placed_count}/{run.summary.bricks_planned} bricks"
-        + (f" (failure: {run.summary.failure})" if run.summary.failure else "") + "; view thread "
-        f"CPU {view.cpu_s:.2f} s for {view.updates} updates.",
+        *[f"- {n}" for n in notes],
     ])
     print(body)
     if out:
-        update_section(SECTION, body, out)
-        print(f"updated section '{SECTION}' of {out}", file=sys.stderr)
-    return 0 if run.ok else 1
+        name = f"{SECTION}-{kind}-{speedup:g}x"
+        update_section(name, body, out)
+        print(f"updated section '{name}' of {out}", file=sys.stderr)
+    return 0 if all_ok else 1
 
 
 if __name__ == "__main__":

@@ -61,6 +61,7 @@ function drawMapStatic(svg, scene) {
     out += `<rect class="arena" x="${g.x_min}" y="${-g.y_max}" width="${g.x_max - g.x_min}" height="${g.y_max - g.y_min}"><title>geofence</title></rect>`;
   }
   for (const p of scene.piles) {
+    if (!p.bricks.length) continue;                // a pile this wall needs nothing from
     for (const b of p.bricks) out += rotRect(b[0], -b[1], p.width, p.length, p.heading_deg,
       `fill="${COLOURS[p.colour] || "#999"}" fill-opacity=".55" stroke="#333" stroke-width="${0.3 * k}"`);
     out += `<text class="pile-label" x="${p.x}" y="${-p.y + 1.4}" font-size="${12 * k}" text-anchor="middle">${esc(p.colour)} pile</text>`;
