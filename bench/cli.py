@@ -70,6 +70,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     v.add_argument("--clients", type=int, default=3, help="default 3")
     v.add_argument("--repeat", type=int, default=1, metavar="N",
                    help="runs, each with both phases (default 1)")
+    v.add_argument("--clients-nice", type=int, default=0, metavar="N",
+                   help="run the clients at this nice level (default 0: as the executive)")
     v.add_argument("--clients-kind", choices=("chromium", "sse"), default="chromium",
                    help="real Chromium pages (default) or plain server-sent-event readers")
     v.add_argument("--out", default=None, metavar="MD",
@@ -145,4 +147,4 @@ def cmd_view_load(args: argparse.Namespace) -> int:
                                                                   "1 run and a positive "
                                                                   "speed-up")])
     return view_load.main(args.mission, args.speedup, args.clients, args.clients_kind,
-                          args.out, _command(), args.repeat)
+                          args.out, _command(), args.repeat, args.clients_nice)

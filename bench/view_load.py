@@ -8,7 +8,6 @@ in the same run.  The clients run in a separate process, as a browser would.
 from __future__ import annotations
 
 import os
-import resource
 import signal
 import subprocess
 import sys
@@ -28,10 +27,45 @@ BASELINE = (0.05, 0.40)        # fractions of the planned makespan: no client
 LOAD_FROM, LOAD_TO = 0.45, 0.92  # clients connect at LOAD_FROM, leave at LOAD_TO
 
 
+def tree_cpu_s(root: int) -> float:
+    """CPU seconds (user + system) of process `root` and all its living descendants, from
+    /proc (Chromium's renderer and GPU processes are grandchildren of the driver)."""
+    parent, cpu = {}, {}
+    tck = os.sysconf("SC_CLK_TCK")
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            fields = (d / "stat").read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        parent[int(d.name)] = int(fields[1])
+        cpu[int(d.name)] = (int(fields[11]) + int(fields[12])) / tck
+    keep, frontier = {root}, [root]
+    while frontier:
+        pid = frontier.pop()
+        for child, ppid in parent.items():
+            if ppid == pid and child not in keep:
+                keep.add(child)
+                frontier.append(child)
+    return sum(cpu.get(pid, 0.0) for pid in keep)
+
+
+_stop = threading.Event()
+
+
+def _until_stopped(poll) -> None:
+    """Wait for SIGTERM (or 900 s), then say the CPU this client process tree used."""
+    end = time.monotonic() + 900
+    while not _stop.is_set() and time.monotonic() < end:
+        poll()
+    print(f"cpu {tree_cpu_s(os.getpid()):.3f}", flush=True)
+
+
 def _clients_chromium(url: str, n: int) -> None:
     from playwright.sync_api import sync_playwright
 
-    signal.signal(signal.SIGTERM, lambda *_: sys.exit(0))
+    signal.signal(signal.SIGTERM, lambda *_: _stop.set())
     with sync_playwright() as p:
         ctx = p.chromium.launch_persistent_context(
             tempfile.mkdtemp(prefix="mortar-view-bench-"), executable_path=CHROMIUM,
@@ -41,9 +75,7 @@ def _clients_chromium(url: str, n: int) -> None:
             for page in pages:
                 page.goto(url)
             print("clients ready", flush=True)
-            end = time.monotonic() + 900
-            while time.monotonic() < end:
-                pages[0].wait_for_timeout(500)
+            _until_stopped(lambda: pages[0].wait_for_timeout(200))
         finally:
             ctx.close()
 
@@ -52,24 +84,20 @@ def _clients_sse(url: str, n: int) -> None:
     import http.client
     from urllib.parse import urlparse
 
+    signal.signal(signal.SIGTERM, lambda *_: _stop.set())
     u = urlparse(url)
-    got = [0] * n
 
-    def read(k: int) -> None:
+    def read() -> None:
         c = http.client.HTTPConnection(u.hostname, u.port, timeout=60)
         c.request("GET", "/events")
         r = c.getresponse()
-        while True:
-            line = r.readline()
-            if not line:
-                return
-            if line.startswith(b"data:"):
-                got[k] += 1
+        while r.readline():
+            pass
 
-    for k in range(n):
-        threading.Thread(target=read, args=(k,), daemon=True).start()
+    for _ in range(n):
+        threading.Thread(target=read, daemon=True).start()
     print("clients ready", flush=True)
-    time.sleep(900)
+    _until_stopped(lambda: time.sleep(0.2))
 
 
 def _stats_line(name: str, s: dict) -> str:
@@ -79,9 +107,9 @@ def _stats_line(name: str, s: dict) -> str:
             f"{s['max_wall_ms']:.1f} |")
 
 
-def one_run(mission, plan, speedup: float, clients: int, kind: str) -> dict:
+def one_run(mission, plan, speedup: float, clients: int, kind: str, nice: int = 0) -> dict:
     """One demo run with the view on: tick lateness and CPU with no client, then with
-    `clients` clients connected."""
+    `clients` clients connected (their processes at `nice` scheduling priority)."""
     from executive.demo import fly_in_mock
     from executive.view.live import LiveView
     from executive.view.state import scene_of_mission
@@ -115,17 +143,19 @@ def one_run(mission, plan, speedup: float, clients: int, kind: str) -> dict:
         cpu[name] = t.user + t.system
         cpu[name + "_wall"] = time.monotonic()
 
-    kids0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     connected = 0
+    clients_cpu = clients_wall = None
     try:
         if wait_plan_time(BASELINE[0] * D):
             mark("base0")
         if wait_plan_time(BASELINE[1] * D):
             mark("base1")
         if wait_plan_time(LOAD_FROM * D):
+            spawned = time.monotonic()
             child = subprocess.Popen(
                 [sys.executable, "-m", "bench.view_load", f"--child-{kind}", view.url,
-                 str(clients)], stdout=subprocess.PIPE, text=True)
+                 str(clients)], stdout=subprocess.PIPE, text=True,
+                preexec_fn=(lambda: os.nice(nice)) if nice else None)
             child.stdout.readline()                       # "clients ready"
             deadline = time.monotonic() + 30
             while view.hub.clients < clients and time.monotonic() < deadline:
@@ -139,13 +169,16 @@ def one_run(mission, plan, speedup: float, clients: int, kind: str) -> dict:
     finally:
         if child is not None:
             child.terminate()
+            clients_wall = time.monotonic() - spawned
             try:
-                child.wait(timeout=20)
+                rest = child.communicate(timeout=30)[0]
+                clients_cpu = next((float(x.split()[1]) for x in rest.splitlines()
+                                    if x.startswith("cpu ")), None)
             except subprocess.TimeoutExpired:
                 child.kill()
+                child.wait()
         flight.join(timeout=600)
         view.close()
-    kids1 = resource.getrusage(resource.RUSAGE_CHILDREN)
 
     def share(a: str, b: str) -> float | None:
         if a not in cpu or b not in cpu:
@@ -161,8 +194,8 @@ def one_run(mission, plan, speedup: float, clients: int, kind: str) -> dict:
             "load": ticks.stats(t_on, t_off) if t_on is not None and t_off is not None
             else {"count": 0},
             "cpu_base": share("base0", "base1"), "cpu_load": share("load0", "load1"),
-            "clients_cpu_s": (kids1.ru_utime + kids1.ru_stime
-                              - kids0.ru_utime - kids0.ru_stime),
+            "clients_cpu_s": clients_cpu,
+            "clients_wall_s": clients_wall,
             "bytes": len(view.hub.data), "view_cpu_s": view.cpu_s, "updates": view.updates}
 
 
@@ -172,7 +205,7 @@ def _pct(x: float | None) -> str:
 
 def main(mission_path: str | None = None, speedup: float = 5.0, clients: int = 3,
          kind: str = "chromium", out: str | None = None, command: str = "",
-         repeat: int = 1) -> int:
+         repeat: int = 1, nice: int = 0) -> int:
     from executive.demo import plan_for
     from mortar.paths import DEFAULT_MISSION
     from planner.mission import load_mission
@@ -185,9 +218,11 @@ def main(mission_path: str | None = None, speedup: float = 5.0, clients: int = 3
     plan = plan_for(mission, "gpgp", lambda s: None)
     D = plan.metrics.makespan_s
     what = "Chromium pages" if kind == "chromium" else "SSE readers"
+    if nice:
+        what += f" at nice {nice}"
     rows, notes, all_ok = [], [], True
     for k in range(1, repeat + 1):
-        r = one_run(mission, plan, speedup, clients, kind)
+        r = one_run(mission, plan, speedup, clients, kind, nice)
         if "run" not in r:
             print(f"error: run {k}: {r['error']}", file=sys.stderr)
             return 1
@@ -197,8 +232,12 @@ def main(mission_path: str | None = None, speedup: float = 5.0, clients: int = 3
         rows.append(_stats_line(f"{k}: {r['connected']} {what}", r["load"])
                     + f" {_pct(r['cpu_load'])} |")
         notes.append(f"run {k}: clients connected from plan time {r['t_on'] or 0:.0f} s to "
-                     f"{r['t_off'] or 0:.0f} s, their processes used {r['clients_cpu_s']:.1f} s "
-                     f"of CPU; {r['bytes'] / 1000:.0f} kB of JSON per update at the end, "
+                     f"{r['t_off'] or 0:.0f} s, their processes used "
+                     + (f"{r['clients_cpu_s']:.1f} s of CPU in their {r['clients_wall_s']:.0f} s "
+                        f"({100 * r['clients_cpu_s'] / r['clients_wall_s']:.0f} % of one core, "
+                        "start-up included)" if r["clients_cpu_s"] is not None
+                        and r["clients_wall_s"] else "an unknown amount of CPU")
+                     + f"; {r['bytes'] / 1000:.0f} kB of JSON per update at the end, "
                      f"{r['updates']} updates, view thread CPU {r['view_cpu_s']:.2f} s; "
                      f"{'wall right' if r['ok'] else 'wall NOT right'}, "
                      f"{run.summary.bricks_placed_count}/{run.summary.bricks_planned} bricks"
@@ -225,7 +264,7 @@ def main(mission_path: str | None = None, speedup: float = 5.0, clients: int = 3
     ])
     print(body)
     if out:
-        name = f"{SECTION}-{kind}-{speedup:g}x"
+        name = f"{SECTION}-{kind}-{speedup:g}x" + (f"-nice{nice}" if nice else "")
         update_section(name, body, out)
         print(f"updated section '{name}' of {out}", file=sys.stderr)
     return 0 if all_ok else 1

@@ -271,3 +271,37 @@ def test_demo_refuses_a_bad_view_address_before_anything_runs(tmp_path, capsys):
     assert main(["demo", "-o", str(out), "--view", "nohost:port"]) == 1
     assert "--view" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_mortar_run_with_a_view_shows_why_it_did_not_start(tmp_path, plan, monkeypatch,
+                                                            capsys):
+    """`mortar run --view`: the view gets the plan and, when preflight refuses, says why;
+    then the command lingers (here: the state is read at that moment) and exits 2."""
+    from mortar.cli import main
+    from mortar.paths import AGENTS
+    from planner.plan import write_plan
+
+    agents = tmp_path / "agents"
+    agents.mkdir()
+    for src in sorted(AGENTS.glob("*.yaml")):              # vehicles nobody answers for
+        text = src.read_text().replace("127.0.0.1:1454", "127.0.0.1:1") \
+            .replace("  connect_s: 10.0", "  connect_s: 0.5")
+        (agents / src.name).write_text(text)
+    write_plan(plan, tmp_path / "plan.json")
+    seen = {}
+
+    def linger(self, seconds, say=print):
+        seen["state"] = json.loads(self.hub.data)
+        seen["seconds"] = seconds
+    monkeypatch.setattr(LiveView, "linger", linger)
+    code = main(["run", str(tmp_path / "plan.json"), "--agents", str(agents), "-o",
+                 str(tmp_path / "out"), "--quiet", "--view", "127.0.0.1:0",
+                 "--view-linger", "7"])
+    assert code == 2
+    st = seen["state"]
+    assert seen["seconds"] == 7.0
+    assert st["ended"] and not st["verdict"]["ok"]
+    assert st["verdict"]["text"].startswith("not started") and "uav1: heartbeat" in \
+        st["verdict"]["text"]
+    assert len(st["plans"]) == 1 and len(st["plans"][0]["bars"]) == len(plan.actions())
+    assert "view: http://127.0.0.1:" in capsys.readouterr().out

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import json
 import math
+import socket
 import threading
 import time
 from http import HTTPStatus
@@ -171,6 +172,8 @@ class ViewServer(ThreadingHTTPServer):
     def __init__(self, source: Source, host: str = DEFAULT_HOST, port: int = 0):
         self.source = source
         self.stopping = False
+        if ":" in host:                              # an IPv6 address such as ::1
+            self.address_family = socket.AF_INET6
         try:
             super().__init__((host, port), Handler)
         except OSError as exc:
