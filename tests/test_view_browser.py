@@ -42,17 +42,15 @@ def small_mission(tmp_path: Path) -> Path:
     return path
 
 
-class Demo:
-    """`mortar demo --view` in a subprocess, its output collected line by line."""
+class Mortar:
+    """A mortar command in a subprocess, its output collected line by line."""
 
-    def __init__(self, mission: Path, out: Path):
+    def __init__(self, args: list[str], cwd: Path):
         self.lines: list[str] = []
         env = dict(os.environ, PYTHONUNBUFFERED="1")
         self.proc = subprocess.Popen(
-            [sys.executable, "-m", "mortar", "demo", str(mission), "-o", str(out),
-             "--speedup", str(SPEEDUP), "--view", "127.0.0.1:0", "--view-linger", "300",
-             "--quiet"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env,
-            cwd=str(out.parent))
+            [sys.executable, "-m", "mortar", *args], stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT, text=True, env=env, cwd=str(cwd))
         threading.Thread(target=self._read, daemon=True).start()
 
     def _read(self) -> None:
@@ -86,7 +84,8 @@ class Demo:
 def test_the_page_shows_the_team_the_wall_filling_in_and_the_verdict(tmp_path):
     sync_api = pytest.importorskip("playwright.sync_api", reason="playwright not installed")
     mission, out = small_mission(tmp_path), tmp_path / "demo"
-    demo = Demo(mission, out)
+    demo = Mortar(["demo", str(mission), "-o", str(out), "--speedup", str(SPEEDUP),
+                   "--view", "127.0.0.1:0", "--view-linger", "300", "--quiet"], tmp_path)
     try:
         url = demo.wait_line(r"view: (http://127\.0\.0\.1:\d+/)", 120).group(1)
         with sync_api.sync_playwright() as p:
@@ -144,3 +143,44 @@ def test_the_page_shows_the_team_the_wall_filling_in_and_the_verdict(tmp_path):
     finally:
         code = demo.stop()
     assert code == 0, "\n".join(demo.lines)
+    check_replay(sync_api, out, tmp_path, placed_world)
+
+
+def check_replay(sync_api, run_dir: Path, tmp_path: Path, placed: int) -> None:
+    """`mortar view RUN_DIR`: the same page with a time slider; the start shows an empty
+    wall and no verdict, the end the full wall and the verdict."""
+    view = Mortar(["view", str(run_dir), "--view", "127.0.0.1:0", "--view-linger", "300"],
+                  tmp_path)
+    try:
+        url = view.wait_line(r"view: (http://127\.0\.0\.1:\d+/)", 60).group(1)
+        with sync_api.sync_playwright() as p:
+            ctx = p.chromium.launch_persistent_context(
+                str(tmp_path / "chromium-profile-replay"), executable_path=CHROMIUM, args=ARGS,
+                headless=True, viewport={"width": 1400, "height": 1100})
+            try:
+                page = ctx.new_page()
+                page.goto(url)
+                page.wait_for_selector("#replay #slider", state="visible", timeout=30_000)
+                page.wait_for_selector("#verdict", state="visible", timeout=30_000)
+                assert page.locator("#mode").text_content() == "replay"
+                assert page.locator("#wall rect.slot[data-state=placed]").count() == placed
+
+                def slide(value: str) -> None:
+                    page.eval_on_selector("#slider", "(el, v) => { el.value = v; "
+                                          "el.dispatchEvent(new Event('input')); }", value)
+
+                slide("0")
+                page.wait_for_function("document.querySelectorAll("
+                                       "'#wall rect.slot[data-state=placed]').length === 0",
+                                       timeout=30_000)
+                assert not page.locator("#verdict").is_visible()
+                page.screenshot(path=str(tmp_path / "view-replay-start.png"), full_page=True)
+                slide(page.eval_on_selector("#slider", "el => el.max"))
+                page.wait_for_selector("#verdict", state="visible", timeout=30_000)
+                assert page.locator("#wall rect.slot[data-state=placed]").count() == placed
+                page.screenshot(path=str(tmp_path / "view-replay-end.png"), full_page=True)
+            finally:
+                ctx.close()
+    finally:
+        code = view.stop()
+    assert code == 0, "\n".join(view.lines)
