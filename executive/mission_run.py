@@ -63,6 +63,8 @@ def fly_plan(plan: Plan, configs: dict[str, AgentConfig], clock: Clock, out_dir:
         view.set_plan(plan)
     missing = [a for a in plan.agents if a not in configs]
     if missing:
+        if view is not None:
+            view.finish(None, refused=f"no agent config for {', '.join(missing)}")
         return RunResult(False, refused=f"no agent config for {', '.join(missing)}")
     configs = {a: configs[a] for a in plan.agents}
     links = open_links(configs, clock, loss_floor_wall_s)
