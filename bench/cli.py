@@ -69,6 +69,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="wall seconds per CPU phase (default 20)")
     g.add_argument("--rounds", type=int, default=3, help="unsigned/signed phase pairs (default 3)")
     g.set_defaults(handler=lambda a: __import__("bench.signing").signing.run(a.seconds, a.rounds))
+
     f = bsub.add_parser("fuzz-files", help="malformed plan/agent/fault/mission files: clear "
                                            "errors?",
                         description="N seeded mutations of a valid file of every kind the "
@@ -82,6 +83,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     f.add_argument("--out", default=None, metavar="MD",
                    help="markdown file whose fuzz-files section is rewritten (default: print only)")
     f.set_defaults(handler=cmd_fuzz_files)
+
     d = bsub.add_parser("distributed", help="planning over Zenoh between processes; liveness",
                         description="Plan paper_mission2 in process and with 4 `mortar agent` "
                                     "processes over Zenoh on loopback (time, CPU, messages, "
@@ -94,6 +96,24 @@ def register(sub: argparse._SubParsersAction) -> None:
     d.add_argument("--out", default=None, metavar="MD",
                    help="markdown file whose distributed section is rewritten (default: print only)")
     d.set_defaults(handler=cmd_distributed)
+
+    v = bsub.add_parser("view-load", help="setpoint-tick lateness with and without view clients",
+                        description="One demo run in the SITL mock with the live web view on: "
+                                    "setpoint-tick lateness with no client, then with N "
+                                    "clients (Chromium pages or SSE readers) connected.")
+    v.add_argument("mission", nargs="?", default=None, metavar="MISSION",
+                   help="mission file (default paper_mission1)")
+    v.add_argument("--speedup", type=float, default=5.0, help="default 5")
+    v.add_argument("--clients", type=int, default=3, help="default 3")
+    v.add_argument("--repeat", type=int, default=1, metavar="N",
+                   help="runs, each with both phases (default 1)")
+    v.add_argument("--clients-nice", type=int, default=0, metavar="N",
+                   help="run the clients at this nice level (default 0: as the executive)")
+    v.add_argument("--clients-kind", choices=("chromium", "sse"), default="chromium",
+                   help="real Chromium pages (default) or plain server-sent-event readers")
+    v.add_argument("--out", default=None, metavar="MD",
+                   help="markdown file whose view section is rewritten (default: print only)")
+    v.set_defaults(handler=cmd_view_load)
 
 
 def _ints(text: str, flag: str) -> list[int]:
@@ -177,3 +197,14 @@ def cmd_distributed(args: argparse.Namespace) -> int:
     return distributed.main(runs=args.runs, kills=args.kills,
                             csv_path=args.csv or distributed.DEFAULT_CSV, out=args.out,
                             command=_command())
+
+
+def cmd_view_load(args: argparse.Namespace) -> int:
+    from bench import view_load
+
+    if args.clients < 1 or args.repeat < 1 or not args.speedup > 0:
+        raise InputError([Problem("--clients/--repeat/--speedup", "need at least 1 client, "
+                                                                  "1 run and a positive "
+                                                                  "speed-up")])
+    return view_load.main(args.mission, args.speedup, args.clients, args.clients_kind,
+                          args.out, _command(), args.repeat, args.clients_nice)

@@ -64,13 +64,17 @@ def fly_plan(plan: Plan, configs: dict[str, AgentConfig], clock: Clock, out_dir:
              fence: Fence | None = None, brick_heights: dict[str, float] | None = None,
              say: Callable[[str], None] = print, progress: bool = True,
              world_report: Callable[[], dict] | None = None,
-             loss_floor_wall_s: float = 0.0) -> RunResult:
+             loss_floor_wall_s: float = 0.0, view=None) -> RunResult:
     """Connect, preflight, execute; `world_report` (a simulator's) is folded into the summary.
 
     loss_floor_wall_s: a sped-up simulation's lower bound on link-loss detection, in wall
-    seconds (see Link)."""
+    seconds (see Link).  view: a live web view (executive.view.live.LiveView) to feed."""
+    if view is not None:
+        view.set_plan(plan)
     missing = [a for a in plan.agents if a not in configs]
     if missing:
+        if view is not None:
+            view.finish(None, refused=f"no agent config for {', '.join(missing)}")
         return RunResult(False, refused=f"no agent config for {', '.join(missing)}")
     configs = {a: configs[a] for a in plan.agents}
     from mavlink_iface.signing import SigningError
@@ -93,6 +97,8 @@ def fly_plan(plan: Plan, configs: dict[str, AgentConfig], clock: Clock, out_dir:
         if bad:
             reason = "; ".join(f"{c.agent}: {c.name} — {c.detail}" for c in bad)
             say(f"refusing to start: {reason}")
+            if view is not None:
+                view.finish(None, refused=reason)
             return RunResult(False, checks, refused=reason)
         log_path = out_dir / "execution.jsonl" if out_dir else None
         log = ExecLog(log_path, progress_printer(say) if progress else None)
@@ -101,6 +107,9 @@ def fly_plan(plan: Plan, configs: dict[str, AgentConfig], clock: Clock, out_dir:
         say("all preflight checks passed: executing the plan")
         executive = Executive(plan, configs, links, clock, log, brick_heights, say)
         executive.ctx.fence = fence                    # the runners' setpoint geofence
+        if view is not None:
+            log.listeners.append(view.on_record)
+            view.attach(executive)
         outcome = executive.run()
         log.close()
         wall = world_report() if world_report else None
@@ -112,6 +121,9 @@ def fly_plan(plan: Plan, configs: dict[str, AgentConfig], clock: Clock, out_dir:
             say(f"GEOFENCE BREACH: {b['vehicle']} at t = {b['t']:.1f} s at {tuple(b['position'])}"
                 f", {b['outside']}; the vehicle's action: {b['action']}")
         ok = outcome.ok and summary.ok and (wall is None or bool(wall.get("ok"))) and not breaches
+        if view is not None:
+            view.finish(summary.to_dict(), extra={"safe_state": outcome.safe_state,
+                                                  "tick_lateness": outcome.ticks.stats()})
         return RunResult(ok, checks, "", outcome, summary, files)
     finally:
         for link in links.values():
@@ -128,6 +140,8 @@ def write_outputs(plan: Plan, summary: Summary, out_dir: Path, outcome: Outcome
     d["safe_state"] = outcome.safe_state
     d["executive"] = {"cpu_s": round(outcome.cpu_s, 3), "wall_s": round(outcome.wall_s, 3),
                       "vehicles": len(plan.agents)}
+    if outcome.ticks is not None:
+        d["executive"]["tick_lateness"] = outcome.ticks.stats()
     files["summary"] = out_dir / "summary.json"
     files["summary"].write_text(json.dumps(d, indent=1) + "\n", encoding="utf-8")
     files["gantt_plan"] = draw_gantt(plan, out_dir / "gantt-plan.png")
