@@ -13,14 +13,12 @@ import math
 from typing import Iterator
 
 from executive.runner import STREAM_BEFORE_OFFBOARD_S, Runner, action_timeout
+from executive.settle import SettleRule, SettleWindow, Verdict
 from executive.trajectory import Limits, Motion, State, plan_motion
 from mavlink_iface import frames
 from mavlink_iface.telemetry import GRIPPER_HOLDING, IN_AIR, ON_GROUND, TAKEOFF
 from planner.plan import Action
 
-SETTLE_XY_M = 0.03         # position error before a grab
-PLACE_XY_M = 0.015         # position error before a release (the wall allows 0.05 m)
-SETTLE_SPEED = 0.08        # m/s
 PLACE_CLEARANCE_M = 0.01   # brick bottom above its support when released
 GRASP_WAIT_S = 3.0         # for the gripper to report holding
 TAKEOFF_TOL_M = 0.3
@@ -35,12 +33,25 @@ class UavRunner(Runner):
         self.sp_yaw = math.radians(c.home_yaw_deg)
         self.stream_since: float | None = None
         self.flavour = c.autopilot
+        self.settle_rule = SettleRule.from_tolerances(c.tolerances)
+
+    # -- frame ----------------------------------------------------------------------------
+    def frame_home(self) -> tuple[float, float, float]:
+        """The LOCAL_NED origin in mission ENU: the configured home, its height corrected by
+        where the vehicle reported itself resting at preflight (Link.rest_down_m), so an
+        origin above the ground does not bias heights."""
+        h = self.cfg.home
+        return (h[0], h[1], h[2] + getattr(self.link, "rest_down_m", 0.0))
+
+    def position(self) -> tuple[float, float, float] | None:
+        p = self.link.tel.position_ned
+        return None if p is None else frames.ned_to_enu(p, self.frame_home())
 
     # -- setpoints ------------------------------------------------------------------------
     def send_setpoint(self) -> None:
         if self.sp is None:
             return
-        h = self.cfg.home
+        h = self.frame_home()
         self.link.send_position_target(frames.enu_to_ned(self.sp.pos, h),
                                        frames.enu_vec_to_ned(self.sp.vel),
                                        frames.enu_vec_to_ned(self.sp.acc),
@@ -96,22 +107,55 @@ class UavRunner(Runner):
         if abs(p[2] - z) > 0.05 or (self.current and self.current.partners):
             yield from self.fly((p[0], p[1], z), step)
 
-    def settle(self, tol_xy: float, what: str, timeout_s: float = 15.0) -> Iterator:
-        """Hover at the setpoint until the vehicle is there and nearly still."""
-        end = self.now + timeout_s
+    def settle(self, what: str) -> Iterator:
+        """Hover at the setpoint until settled (executive/settle.py: median of a short window
+        within the tolerance, slow, not drifting).  A vehicle that holds steady but off
+        target — or has not settled within tolerances.settle_timeout_s — re-approaches
+        (tolerances.reapproaches times, default once) with its median error taken off the
+        setpoint; then the action fails.  Logs "settled" with the time and the error."""
+        tol = self.cfg.tolerances
+        window = SettleWindow(self.settle_rule)
+        goal = self.sp.pos               # where the gripping point must end up
+        start = attempt = self.now
+        approaches = 0
+        last_t = None
+        verdict: Verdict = window.verdict()
         while True:
+            tel = self.link.tel
             p = self.position()
-            v = self.link.tel.velocity_ned
-            if p is not None:
-                err = math.hypot(p[0] - self.sp.pos[0], p[1] - self.sp.pos[1])
-                if err <= tol_xy and abs(p[2] - self.sp.pos[2]) <= 0.05 \
-                        and math.sqrt(sum(x * x for x in v)) <= SETTLE_SPEED:
-                    return
-            if self.now > end:
-                raise self.fail(f"did not settle {what} within {timeout_s:g} s "
-                                f"(position error {err:.3f} m)" if p else
-                                f"no position while settling {what}")
+            if p is not None and tel.position_t != last_t:
+                last_t = tel.position_t
+                err = tuple(p[k] - goal[k] for k in range(3))
+                window.add(self.now, err, frames.ned_vec_to_enu(tel.velocity_ned))
+                verdict = window.verdict()
+                if verdict.settled:
+                    break
+            # steady but off target, for two windows' time: waiting will not help
+            stuck = verdict.steady and not verdict.settled and \
+                self.now - attempt >= 2 * self.settle_rule.window_s
+            if stuck or self.now - attempt > tol.settle_timeout_s:
+                if approaches >= tol.reapproaches:
+                    if self.now - attempt > tol.settle_timeout_s:
+                        raise self.fail(
+                            f"did not settle {what} within {tol.settle_timeout_s:g} s after "
+                            f"{approaches} re-approach(es): {verdict.describe()} (tolerance "
+                            f"{self.settle_rule.tol_xy:.3f} m, speed {self.settle_rule.speed:g} "
+                            "m/s)" if p else f"no position while settling {what}")
+                else:
+                    approaches += 1
+                    e = verdict.error if verdict.steady and verdict.error else (0.0, 0.0, 0.0)
+                    self.log("reapproach", f"{what}: {verdict.describe()}")
+                    corrected = tuple(self.sp.pos[k] - e[k] for k in range(3))
+                    yield from self.fly(corrected, "reapproach", sync=False)
+                    window.clear()
+                    verdict = window.verdict()
+                    attempt = self.now
+                    continue
             yield
+        self.log("settled", f"{what}: {self.now - start:.2f} s, xy {verdict.error_xy:.4f} m, "
+                 f"z {verdict.error_z:.4f} m, speed {verdict.speed:.3f} m/s, "
+                 f"reapproaches {approaches}")
+        return verdict
 
     # -- airspace --------------------------------------------------------------------------
     def claim(self, xy) -> Iterator:
@@ -237,7 +281,7 @@ class UavRunner(Runner):
         yaw = math.radians(a.yaw_deg)
         low = self.body_point((a.target[0], a.target[1], self._grip_height(a)), yaw)
         yield from self.fly(low, "descend")
-        yield from self.settle(SETTLE_XY_M, "over the brick")
+        yield from self.settle("over the brick")
         yield from self.meet("grab")
         yield from self.grip(True, a)
         yield from self.meet("held")
@@ -249,7 +293,7 @@ class UavRunner(Runner):
         low = self.body_point((a.target[0], a.target[1], self._grip_height(a, PLACE_CLEARANCE_M)),
                               yaw)
         yield from self.fly(low, "descend")
-        yield from self.settle(PLACE_XY_M, "over the slot")
+        yield from self.settle("over the slot")
         if self.link.tel.gripper is not None and self.link.tel.gripper != GRIPPER_HOLDING \
                 and self.cfg.gripper.confirm == "gripper_state":
             raise self.fail(f"no brick in the gripper before release (gripper reports "

@@ -9,6 +9,7 @@ from typing import Iterator
 from executive.runner import STREAM_BEFORE_OFFBOARD_S, Runner
 from mavlink_iface.telemetry import GRIPPER_HOLDING, GRIPPER_OPEN
 from planner.plan import Action
+from planner.wall import SLOT_TOL_M
 from ugv_iface.follower import Command, DriveLimits, PathFollower, Pose, arm_pose
 
 GRIP_WAIT_S = 3.0
@@ -79,14 +80,26 @@ class UgvRunner(Runner):
         return (home[0], home[1])
 
     def drive(self, goal: Pose) -> Iterator:
-        follower = PathFollower(goal, self.limits)
+        """To `goal` within the agent's drive tolerances (tolerances.drive_share of the wall's
+        slot tolerance along and across the track, drive_yaw in heading)."""
+        tol = self.cfg.tolerances
+        follower = PathFollower(goal, self.limits, tol.drive_share * SLOT_TOL_M, tol.drive_yaw,
+                                tol.drive_min_speed, tol.drive_min_yaw_rate, tol.drive_attempts)
+        start = self.now
         while True:
             pose = self.pose()
             if pose is None:
                 self.cmd = Command(0.0, 0.0)
             else:
                 self.cmd = follower.command(self.now, pose)
+                if self.cmd.failed:
+                    why, self.cmd = self.cmd.failed, Command(0.0, 0.0)
+                    raise self.fail(why)
                 if self.cmd.done:
+                    along, cross, head = follower.errors(pose)
+                    self.log("settled", f"drive: {self.now - start:.2f} s, along {along:+.4f} m, "
+                             f"cross {cross:+.4f} m, yaw {head:+.4f} rad, "
+                             f"approaches {follower.approaches}")
                     break
             yield
         self.cmd = Command(0.0, 0.0)

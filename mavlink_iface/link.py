@@ -18,6 +18,7 @@ from urllib.parse import urlparse
 
 import mavlink_iface  # noqa: F401  (sets MAVLINK20 before pymavlink is imported)
 from mavlink_iface import modes
+from mavlink_iface.streams import SET_MESSAGE_INTERVAL, StreamRequester
 from mavlink_iface.telemetry import Telemetry
 
 from pymavlink import mavutil  # noqa: E402
@@ -113,6 +114,10 @@ class Link:
         self.received = 0
         self.rx_cpu_s = 0.0          # CPU seconds of the receive thread so far
         self.boot_time: tuple[int, float] | None = None   # (vehicle time_boot_ms, wall) last seen
+        # telemetry is asked for (mavlink_iface.streams), again after a reconnect or reboot
+        self.streams = StreamRequester(vehicle, flavour, self._send_interval,
+                                       self._send_data_stream)
+        self.rest_down_m = 0.0       # LOCAL_NED z the vehicle reports resting on the ground
 
     # -- connection -------------------------------------------------------------------------
     def open(self) -> "Link":
@@ -183,6 +188,7 @@ class Link:
             now = self.clock.now()
             if now >= self._next_hb:
                 self.send_heartbeat()
+            self.streams.tick(now, self._tel.received)
             if msg is None:
                 continue
             self._handle(msg, now)
@@ -205,9 +211,13 @@ class Link:
         self.received += 1
         t = self._tel
         with self._lock:
+            t.received[kind] = now
             if kind == "HEARTBEAT":
                 if msg.get_srcComponent() != self.component_id:
                     return
+                if t.heartbeat_t is None or now - t.heartbeat_t > self.heartbeat_timeout_s:
+                    self.streams.restart(now, "connected" if t.heartbeat_t is None else
+                                         f"heartbeat back after {now - t.heartbeat_t:.1f} s")
                 t.heartbeat_t = now
                 t.autopilot = msg.autopilot
                 t.vehicle_type = msg.type
@@ -217,12 +227,12 @@ class Link:
                 t.system_status = msg.system_status
                 t.mode = modes.mode_name(self.flavour, self.vehicle, msg.custom_mode)
             elif kind == "LOCAL_POSITION_NED":
-                self.boot_time = (msg.time_boot_ms, time.monotonic())
+                self._boot_ms(msg.time_boot_ms, now)
                 t.position_t = now
                 t.position_ned = (msg.x, msg.y, msg.z)
                 t.velocity_ned = (msg.vx, msg.vy, msg.vz)
             elif kind == "ATTITUDE":
-                self.boot_time = (msg.time_boot_ms, time.monotonic())
+                self._boot_ms(msg.time_boot_ms, now)
                 t.attitude_t = now
                 t.yaw_ned = msg.yaw
             elif kind == "EXTENDED_SYS_STATE":
@@ -253,9 +263,18 @@ class Link:
                     return
                 self._ack_count += 1
                 self._acks[msg.command] = (self._ack_count, msg.result, now)
+                if msg.command == SET_MESSAGE_INTERVAL:
+                    self.streams.on_ack(msg.result, now)
             elif kind.startswith("MISSION_"):
                 self._mission.append(msg)
                 self._mission_cv.notify_all()
+
+    def _boot_ms(self, ms: int, now: float) -> None:
+        """time_boot_ms going backwards (by more than reordering explains): a reboot."""
+        last = self.boot_time
+        self.boot_time = (ms, time.monotonic())
+        if last is not None and ms + 1000 < last[0]:
+            self.streams.restart(now, f"vehicle rebooted (time_boot_ms {last[0]} -> {ms})")
 
     # -- state ------------------------------------------------------------------------------
     def telemetry(self) -> Telemetry:
@@ -297,6 +316,15 @@ class Link:
             return
         self._send(mav.MAVLink_heartbeat_message(mav.MAV_TYPE_GCS, mav.MAV_AUTOPILOT_INVALID,
                                                  0, 0, mav.MAV_STATE_ACTIVE, 3))
+
+    def _send_interval(self, msg_id: int, interval_us: float) -> None:
+        if self._conn is not None:
+            self.send_command_long(SET_MESSAGE_INTERVAL, (float(msg_id), float(interval_us)))
+
+    def _send_data_stream(self, stream_id: int, rate_hz: float) -> None:
+        if self._conn is not None:
+            self._send(mav.MAVLink_request_data_stream_message(
+                self.system_id, self.component_id, stream_id, max(1, int(round(rate_hz))), 1))
 
     def boot_ms(self) -> int:
         return int(self.clock.now() * 1000) & 0xFFFFFFFF

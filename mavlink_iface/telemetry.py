@@ -37,6 +37,7 @@ class Telemetry:
     gripper_t: float | None = None
     home_t: float | None = None
     status_texts: list[tuple[float, str]] = field(default_factory=list)
+    received: dict[str, float] = field(default_factory=dict)   # message type -> last arrival
 
     @property
     def landed(self) -> bool:
@@ -48,4 +49,5 @@ class Telemetry:
     def copy(self) -> "Telemetry":
         t = Telemetry(**{k: getattr(self, k) for k in self.__dataclass_fields__})
         t.status_texts = list(self.status_texts)
+        t.received = dict(self.received)
         return t

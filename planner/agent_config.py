@@ -35,6 +35,28 @@ class Timeouts:
 
 
 @dataclass(frozen=True)
+class Tolerances:
+    """When a vehicle counts as there (executive/settle.py, ugv_iface/follower.py).
+
+    Distances are shares of the wall's slot tolerance (planner.wall.SLOT_TOL_M, 5 cm): a
+    brick released or put down within the settle tolerance, plus what the estimate gets
+    wrong, still lands in its slot.  Defaults hold on stock ArduPilot and PX4 (which hold
+    position 2-3 cm off target) and on the realistic mock."""
+
+    settle_share: float = 0.5        # UAV: horizontal and vertical settle tolerance / slot tol
+    settle_window_s: float = 1.0     # settled = median over this window within tolerance
+    settle_samples: int = 4          # ... of at least this many position samples
+    settle_speed: float = 0.1        # m/s: median speed over the window at most this
+    settle_timeout_s: float = 10.0   # per approach; then one re-approach, then failure
+    reapproaches: int = 1
+    drive_share: float = 0.4         # UGV: along- and cross-track tolerance / slot tol
+    drive_yaw: float = 0.01          # rad: final heading tolerance
+    drive_min_speed: float = 0.12    # m/s: final-approach speed floor (above a rover's dead band)
+    drive_min_yaw_rate: float = 0.06  # rad/s: final-turn floor
+    drive_attempts: int = 3          # approaches to the goal pose before the drive fails
+
+
+@dataclass(frozen=True)
 class Gripper:
     """Where the gripping point sits in the body frame and how a grasp is confirmed."""
 
@@ -73,6 +95,7 @@ class AgentConfig:
     battery_min_pct: float = 30.0
     radius_m: float = 0.5                 # body radius (props or chassis), for zones/collisions
     timeouts: Timeouts = field(default_factory=Timeouts)
+    tolerances: Tolerances = field(default_factory=Tolerances)
     gripper: Gripper = field(default_factory=Gripper)
     arm: Arm | None = None
     path: str = ""
@@ -162,6 +185,23 @@ def parse_agent_config(data: object, problems: list[Problem], file: str = "") ->
     )
     t.finish()
 
+    tl = r.mapping("tolerances")
+    d = Tolerances()
+    tolerances = Tolerances(
+        settle_share=tl.number("settle_share", d.settle_share, positive=True, maximum=1.0),
+        settle_window_s=tl.number("settle_window_s", d.settle_window_s, positive=True),
+        settle_samples=tl.integer("settle_samples", d.settle_samples, minimum=1, maximum=100),
+        settle_speed=tl.number("settle_speed", d.settle_speed, positive=True),
+        settle_timeout_s=tl.number("settle_timeout_s", d.settle_timeout_s, positive=True),
+        reapproaches=tl.integer("reapproaches", d.reapproaches, minimum=0, maximum=5),
+        drive_share=tl.number("drive_share", d.drive_share, positive=True, maximum=1.0),
+        drive_yaw=tl.number("drive_yaw", d.drive_yaw, positive=True),
+        drive_min_speed=tl.number("drive_min_speed", d.drive_min_speed, minimum=0.0),
+        drive_min_yaw_rate=tl.number("drive_min_yaw_rate", d.drive_min_yaw_rate, minimum=0.0),
+        drive_attempts=tl.integer("drive_attempts", d.drive_attempts, minimum=1, maximum=10),
+    )
+    tl.finish()
+
     g = r.mapping("gripper")
     default_offset = (0.0, 0.0, -0.3) if kind != "ugv" else (0.0, 0.0, 0.0)
     gripper = Gripper(
@@ -185,7 +225,7 @@ def parse_agent_config(data: object, problems: list[Problem], file: str = "") ->
         autopilot=autopilot, speed=speed, v_max=v_max, a_max=a_max, j_max=j_max,
         vz_max=vz_max, yaw_rate_max=yaw_rate, cruise_altitude=cruise, cost_per_s=cost,
         home=home, home_yaw_deg=home_yaw, setpoint_rate_hz=rate, battery_min_pct=battery_min,
-        radius_m=radius, timeouts=timeouts, gripper=gripper, arm=arm, path=file,
+        radius_m=radius, timeouts=timeouts, tolerances=tolerances, gripper=gripper, arm=arm, path=file,
     )
 
 

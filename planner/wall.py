@@ -13,6 +13,9 @@ from dataclasses import dataclass
 from planner.mission import Mission
 
 SUPPORT_OVERLAP = 0.01  # along-wall overlap (m) above which a brick rests on another
+# A slot is built right when its brick lies this close (m, brick centre to slot centre):
+# the world's check and the executive's settle tolerances (a share of it) both read it.
+SLOT_TOL_M = 0.05
 
 
 @dataclass(frozen=True)

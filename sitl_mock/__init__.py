@@ -6,8 +6,9 @@ import os
 os.environ["MAVLINK20"] = "1"   # before anything imports pymavlink
 
 from sitl_mock.faults import Faults  # noqa: E402
+from sitl_mock.realism import Realism  # noqa: E402
 
-__all__ = ["Simulation", "Faults", "Connection", "WorldReport"]
+__all__ = ["Simulation", "Faults", "Realism", "Connection", "WorldReport"]
 
 
 def __getattr__(name: str):

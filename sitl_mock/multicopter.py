@@ -1,5 +1,7 @@
 """Multicopter point-mass dynamics (local ENU): tracks position, velocity and acceleration
-setpoints within velocity and acceleration limits; yaw tracks a heading or a rate."""
+setpoints within velocity and acceleration limits; yaw tracks a heading or a rate.  The
+gains, a lag of the achieved acceleration and an external (wind) acceleration come from
+sitl_mock.realism."""
 
 from __future__ import annotations
 
@@ -50,7 +52,8 @@ class Multicopter:
     KV = 3.0   # velocity error -> acceleration (1/s)
 
     def __init__(self, position: tuple[float, float, float], yaw: float, limits: Limits,
-                 ground_z: float = 0.0):
+                 ground_z: float = 0.0, kp: float = KP, kv: float = KV,
+                 accel_lag_s: float = 0.0, gust=None):
         self.x, self.y, self.z = position
         self.vx = self.vy = self.vz = 0.0
         self.ax = self.ay = self.az = 0.0
@@ -58,6 +61,10 @@ class Multicopter:
         self.yaw_speed = 0.0
         self.limits = limits
         self.ground_z = ground_z
+        self.KP, self.KV = kp, kv
+        self.accel_lag_s = accel_lag_s
+        self.gust = gust            # t -> (ax, ay) wind acceleration, or None
+        self.t = 0.0
 
     @property
     def position(self) -> tuple[float, float, float]:
@@ -80,6 +87,7 @@ class Multicopter:
 
     def step(self, dt: float, target: Target | None, armed: bool) -> None:
         lim = self.limits
+        self.t += dt
         if not armed:
             self.ax = self.ay = 0.0
             self.yaw_speed = 0.0
@@ -119,7 +127,15 @@ class Multicopter:
             az = self.KV * (vcz - self.vz) + fz
         ax, ay = _clamp_norm(ax, ay, lim.a)
         az = _clamp(az, lim.a)
+        if self.accel_lag_s > 0:        # attitude and motors respond with a lag
+            k = min(1.0, dt / self.accel_lag_s)
+            ax = self.ax + (ax - self.ax) * k
+            ay = self.ay + (ay - self.ay) * k
+            az = self.az + (az - self.az) * k
         self.ax, self.ay, self.az = ax, ay, az
+        if self.gust is not None and not self.on_ground:
+            gx, gy = self.gust(self.t)
+            ax, ay = ax + gx, ay + gy
         self.vx += ax * dt
         self.vy += ay * dt
         self.vz += az * dt

@@ -1,6 +1,7 @@
 """Ground rover as a unicycle (local ENU): tracks a forward speed and yaw rate, a velocity
 vector (steers toward it) or a point (pursues it), within speed, acceleration and yaw-rate
-limits."""
+limits.  Like a real rover's speed loop it may have a dead band (small speed or yaw-rate
+commands do not move it) and a speed-estimate bias (commanded speeds are met short)."""
 
 from __future__ import annotations
 
@@ -16,13 +17,17 @@ def _clamp(v: float, limit: float) -> float:
 class Rover:
     K_HEADING = 2.0  # heading error -> yaw rate (1/s)
 
-    def __init__(self, position: tuple[float, float, float], yaw: float, limits: Limits):
+    def __init__(self, position: tuple[float, float, float], yaw: float, limits: Limits,
+                 dead_band: float = 0.0, speed_bias: float = 0.0, yaw_dead_band: float = 0.0):
         self.x, self.y, self.z = position
         self.yaw = yaw
         self.speed = 0.0
         self.yaw_speed = 0.0
         self.accel = 0.0
         self.limits = limits
+        self.dead_band = dead_band
+        self.speed_bias = speed_bias
+        self.yaw_dead_band = yaw_dead_band
 
     @property
     def position(self) -> tuple[float, float, float]:
@@ -68,6 +73,12 @@ class Rover:
         lim = self.limits
         speed_cmd, rate_cmd = self._commands(target) if armed else (0.0, 0.0)
         rate_cmd = _clamp(rate_cmd, lim.yaw_rate)
+        if abs(speed_cmd) < max(self.dead_band, 1e-12):
+            speed_cmd = 0.0
+        elif self.speed_bias:
+            speed_cmd -= math.copysign(min(self.speed_bias, abs(speed_cmd)), speed_cmd)
+        if abs(rate_cmd) < self.yaw_dead_band:
+            rate_cmd = 0.0
         dv = _clamp(speed_cmd - self.speed, lim.a * dt)
         self.accel = dv / dt if dt > 0 else 0.0
         self.speed += dv

@@ -15,6 +15,7 @@ from sitl_mock.clock import SimClock
 from sitl_mock.faults import Faults
 from sitl_mock.frames import DEFAULT_ORIGIN, Geo
 from sitl_mock.link import Endpoint
+from sitl_mock.realism import Realism
 from sitl_mock.vehicle import Vehicle
 from sitl_mock.world import World, WorldReport
 
@@ -43,8 +44,10 @@ class Simulation:
 
     def __init__(self, mission: Mission, speedup: float = 10.0, flavour: str | None = None,
                  faults: Faults | None = None, host: str = "127.0.0.1",
-                 ports: dict[str, int] | None = None):
+                 ports: dict[str, int] | None = None, realism: Realism | None = None):
         self.mission = mission
+        # realistic by default (sitl_mock.realism); Realism.ideal() for exact dynamics
+        self.realism = realism if realism is not None else Realism()
         self.faults = faults or Faults()
         self.clock = SimClock(speedup)
         self.host = host
@@ -76,7 +79,7 @@ class Simulation:
                     self.endpoints[ep.port] = ep
                     self._by_endpoint[ep.port] = []
                 v = Vehicle(cfg, flavour or cfg.autopilot, self.clock, self.world, self.faults,
-                            ep, self.geo)
+                            ep, self.geo, self.realism)
                 v.world_changed = self._gripper_changed
                 self.vehicles[cfg.id] = v
                 self._by_endpoint[ep.port].append(v)
@@ -87,10 +90,11 @@ class Simulation:
     @classmethod
     def from_mission(cls, mission: Mission, speedup: float = 10.0, flavour: str | None = None,
                      faults: Faults | None = None, host: str = "127.0.0.1",
-                     ports: dict[str, int] | None = None) -> "Simulation":
+                     ports: dict[str, int] | None = None,
+                     realism: Realism | None = None) -> "Simulation":
         """All vehicles of the mission's team; flavour None = each agent config's autopilot;
-        ports overrides agent ports (0 = any free port)."""
-        return cls(mission, speedup, flavour, faults, host, ports)
+        ports overrides agent ports (0 = any free port); realism None = Realism() defaults."""
+        return cls(mission, speedup, flavour, faults, host, ports, realism)
 
     # --- lifecycle -----------------------------------------------------------------------
     def start(self) -> "Simulation":

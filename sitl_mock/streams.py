@@ -1,6 +1,7 @@
 """Telemetry stream schedule of one vehicle: default rates per message (simulated Hz), changed
-by SET_MESSAGE_INTERVAL, and turned into wall-clock due times with a wall-rate cap so a
-high speed-up does not flood the link."""
+by SET_MESSAGE_INTERVAL (or REQUEST_DATA_STREAM by group, as ArduPilot), and turned into
+wall-clock due times with a wall-rate cap so a high speed-up does not flood the link.
+`all_off` starts every stream but HEARTBEAT at rate 0, as ArduPilot on its first port."""
 
 from __future__ import annotations
 
@@ -22,6 +23,13 @@ DEFAULT_RATES: dict[int, tuple[str, float]] = {
 }
 STREAMABLE = {name: mid for mid, (name, _) in DEFAULT_RATES.items()}
 MAX_WALL_HZ = 50.0     # cap per stream, wall-clock
+# REQUEST_DATA_STREAM groups (MAV_DATA_STREAM, ArduPilot's assignment; 0 = all)
+DATA_STREAMS: dict[int, tuple[int, ...]] = {
+    2: (1, 24, 42),          # EXTENDED_STATUS: SYS_STATUS, GPS_RAW_INT, MISSION_CURRENT
+    6: (32, 33),             # POSITION: LOCAL_POSITION_NED, GLOBAL_POSITION_INT
+    10: (30,),               # EXTRA1: ATTITUDE
+    12: (147, 242, 245, 252),  # EXTRA3 (mock): BATTERY_STATUS, HOME, EXTENDED_SYS_STATE, gripper
+}
 
 
 @dataclass
@@ -33,9 +41,28 @@ class Stream:
 
 
 class StreamTable:
-    def __init__(self, speedup: float):
+    def __init__(self, speedup: float, all_off: bool = False):
         self.speedup = speedup
-        self.streams = {mid: Stream(mid, name, 1.0 / hz) for mid, (name, hz) in DEFAULT_RATES.items()}
+        self.all_off = all_off
+        self.streams: dict[int, Stream] = {}
+        self.reset()
+
+    def reset(self) -> None:
+        """The rates at boot."""
+        self.streams = {mid: Stream(mid, name, 1.0 / hz if (mid == 0 or not self.all_off)
+                                    else None)
+                        for mid, (name, hz) in DEFAULT_RATES.items()}
+
+    def set_data_stream(self, stream_id: int, rate_hz: float, start: bool,
+                        now_wall: float) -> bool:
+        """REQUEST_DATA_STREAM: every message of the group at `rate_hz` (0 or stop: off)."""
+        ids = sorted({m for g in DATA_STREAMS.values() for m in g}) if stream_id == 0 \
+            else DATA_STREAMS.get(stream_id)
+        if not ids:
+            return False
+        for mid in ids:
+            self.set_interval(mid, 1e6 / rate_hz if start and rate_hz > 0 else -1, now_wall)
+        return True
 
     def wall_interval(self, s: Stream) -> float:
         wall = s.interval_s / self.speedup

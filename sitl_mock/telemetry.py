@@ -22,7 +22,7 @@ CAP_ARDUPILOT = (1 | 2 | 4 | 8 | 64 | 128 | 256 | 1024 | 2048 | 8192 | 131072)  
 
 
 def time_boot_ms(v) -> int:
-    return int(v.clock.now() * 1000) & 0xFFFFFFFF
+    return int((v.clock.now() - getattr(v, "boot_t0", 0.0)) * 1000) & 0xFFFFFFFF
 
 
 def heartbeat(v, mav):
@@ -56,13 +56,13 @@ def attitude(v, mav):
 
 
 def local_position_ned(v, mav):
-    n, e, d = v.local.ned(v.position)
-    vn, ve, vd = vec_ned(v.velocity)
+    n, e, d = v.local.ned(v.reported_position())
+    vn, ve, vd = vec_ned(v.reported_velocity())
     return mav.local_position_ned_encode(time_boot_ms(v), n, e, d, vn, ve, vd)
 
 
 def global_position_int(v, mav):
-    x, y, z = v.position
+    x, y, z = v.reported_position()
     lat, lon, alt = v.geo.to_geo(x, y, z)
     vn, ve, vd = vec_ned(v.velocity)
     hdg = int(round(math.degrees(yaw_ned(v.dyn.yaw)) * 100)) % 36000

@@ -7,6 +7,7 @@ from __future__ import annotations
 import logging
 import math
 import time
+from dataclasses import replace
 
 from planner.agent_config import AgentConfig
 from sitl_mock import telemetry
@@ -18,6 +19,7 @@ from sitl_mock.mission_protocol import MissionItem, MissionProtocol
 from sitl_mock.mission_runner import COMPLETE, MissionRunner
 from sitl_mock.multicopter import Limits, Multicopter, Target
 from sitl_mock.params import ParamStore, default_params
+from sitl_mock.realism import Disturbances, Realism
 from sitl_mock.rover import Rover
 from sitl_mock.streams import StreamTable
 
@@ -31,14 +33,17 @@ FORCE_MAGIC = 21196
 ARDU_GUIDED_TIMEOUT_S = 3.0   # ArduPilot: velocity targets expire after this (wall s)
 LAND_SPEED = 0.7
 AIRBORNE_Z = 0.3              # above ground: counts as having taken off
+REBOOT_S = 2.0                # simulated seconds a rebooting vehicle stays silent
 
 
 class Vehicle:
     """A multicopter or rover speaking MAVLink as PX4 or ArduPilot would."""
 
     def __init__(self, config: AgentConfig, flavour: str, clock, world, faults: Faults,
-                 endpoint: Endpoint, geo: Geo):
+                 endpoint: Endpoint, geo: Geo, realism: Realism | None = None):
         self.config = config
+        self.realism = r = realism if realism is not None else Realism.ideal()
+        self.dist = Disturbances(r, config.system_id)
         self.id = config.id
         self.kind = config.type
         self.system_id = config.system_id
@@ -50,18 +55,23 @@ class Vehicle:
         self.endpoint = endpoint
         self.geo = geo
         self.home = tuple(float(v) for v in config.home)
-        self.local = LocalFrame(self.home)
+        # a copter's local origin sits above where it rests (realism.origin_above_ground_m)
+        up = r.origin_above_ground_m if config.type == "uav" else 0.0
+        self.local = LocalFrame((self.home[0], self.home[1], self.home[2] + up))
         yaw0 = math.radians(config.home_yaw_deg)   # ENU, CCW from east
         self.home_yaw_ned = yaw_ned(yaw0)
         if self.kind == "uav":
             self.mav_type = MAV_TYPE_QUADROTOR
             self.dyn = Multicopter(self.home, yaw0, Limits(config.v_max * 1.25, config.vz_max * 1.25,
                                                            config.a_max * 1.5, 2.0),
-                                   ground_z=self.home[2])
+                                   ground_z=self.home[2], kp=r.kp, kv=r.kv,
+                                   accel_lag_s=r.accel_lag_s, gust=self.dist.gust)
         else:
             self.mav_type = MAV_TYPE_GROUND_ROVER
             self.dyn = Rover(self.home, yaw0, Limits(config.v_max * 1.1, 0.0, config.a_max * 1.5,
-                                                     config.yaw_rate_max * 1.25))
+                                                     config.yaw_rate_max * 1.25),
+                             dead_band=r.rover_dead_band_mps, speed_bias=r.rover_speed_bias_mps,
+                             yaw_dead_band=r.rover_yaw_dead_band)
         self.mav = mavlink.MAVLink(endpoint, srcSystem=self.system_id,
                                    srcComponent=self.component_id)
         self.params = ParamStore(default_params(self.flavour.name, self.kind, self.system_id),
@@ -69,7 +79,11 @@ class Vehicle:
         self.mission = MissionProtocol(self.mav, self.send, self._mission_stored, self.flavour.name,
                                        home_item=self._home_item)
         self.runner = MissionRunner(self)
-        self.streams = StreamTable(clock.speedup)
+        self.streams = StreamTable(clock.speedup, all_off=self.flavour.name == "ardupilot"
+                                   and r.ardupilot_streams_off)
+        self.boot_t0 = 0.0                        # sim time of the last boot (time_boot_ms)
+        self.rebooting_until: float | None = None
+        self.requests: dict[str, int] = {}        # telemetry requests received, by kind
         self.mode: Mode = self.flavour.by_name(self.flavour.initial)
         self.armed = False
         self.alive = True
@@ -108,6 +122,25 @@ class Vehicle:
     def yaw(self) -> float:
         """ENU yaw, radians CCW from east."""
         return self.dyn.yaw
+
+    def reported_position(self) -> tuple[float, float, float]:
+        """What the estimator says (true position + estimate error + noise), mission ENU."""
+        r, d = self.realism, self.dist
+        x, y, z = self.position
+        if self.kind == "ugv":
+            n = r.rover_position_noise_m
+            return (x + d.noise(n), y + d.noise(n), z)
+        e = d.estimate_error(self.last_t)
+        n = r.position_noise_m
+        return (x + e[0] + d.noise(n), y + e[1] + d.noise(n), z + e[2] + d.noise(n))
+
+    def reported_velocity(self) -> tuple[float, float, float]:
+        n = self.realism.velocity_noise_mps if self.kind == "uav" else 0.0
+        vx, vy, vz = self.velocity
+        if not n or (self.kind == "uav" and self.dyn.on_ground):
+            return (vx, vy, vz)
+        d = self.dist
+        return (vx + d.noise(n), vy + d.noise(n), vz + d.noise(n))
 
     @property
     def mode_name(self) -> str:
@@ -164,7 +197,8 @@ class Vehicle:
 
     # --- sending -------------------------------------------------------------------------
     def send(self, msg) -> None:
-        if not self.alive:
+        if not self.alive or (self.rebooting_until is not None
+                              and msg.get_type() != "COMMAND_ACK"):
             return
         kind = msg.get_type()
         if kind == "COMMAND_ACK" and self._drop_ack(msg.command):
@@ -195,7 +229,7 @@ class Vehicle:
             self.send(enc(self, self.mav))
 
     def send_streams(self, now_wall: float) -> None:
-        if not self.alive:
+        if not self.alive or self.rebooting_until is not None:
             return
         for mid in self.streams.due(now_wall):
             self.send_now(mid)
@@ -215,7 +249,8 @@ class Vehicle:
             log.exception("%s: cannot handle %s", self.id, m)
 
     def _handle(self, m) -> None:
-        if not self.alive or m.get_srcSystem() == self.system_id:
+        if not self.alive or m.get_srcSystem() == self.system_id or \
+                self.rebooting_until is not None:
             return
         if not self.addressed_to_me(m):
             return
@@ -224,6 +259,10 @@ class Vehicle:
             self._command(m)
         elif kind in ("SET_POSITION_TARGET_LOCAL_NED", "SET_POSITION_TARGET_GLOBAL_INT"):
             self._setpoint(m)
+        elif kind == "REQUEST_DATA_STREAM":
+            self.requests["data_stream"] = self.requests.get("data_stream", 0) + 1
+            self.streams.set_data_stream(m.req_stream_id, m.req_message_rate,
+                                         bool(m.start_stop), time.monotonic())
         elif kind.startswith("PARAM_"):
             self._param(m)
         elif kind == "MISSION_SET_CURRENT":
@@ -438,7 +477,27 @@ class Vehicle:
         return ACCEPTED
 
     def _cmd_message_interval(self, p, m) -> int:
+        self.requests["message_interval"] = self.requests.get("message_interval", 0) + 1
         return ACCEPTED if self.streams.set_interval(_int(p[0]), _num(p[1]), time.monotonic()) else DENIED
+
+    def _cmd_reboot(self, p, m) -> int:
+        """PREFLIGHT_REBOOT_SHUTDOWN p1 = 1: silent for REBOOT_S, then boots afresh (disarmed,
+        initial mode, time_boot_ms from 0, stream rates as at boot)."""
+        if _int(p[0]) != 1:
+            return UNSUPPORTED
+        if self.armed:
+            return DENIED
+        self._ack(m, ACCEPTED)
+        self.rebooting_until = self.clock.now() + REBOOT_S
+        return None
+
+    def _boot(self, t: float) -> None:
+        self.rebooting_until = None
+        self.boot_t0 = t
+        self.streams.reset()
+        self.mode = self.flavour.by_name(self.flavour.initial)
+        self.setpoint = None
+        self.status_text("Vehicle rebooted")
 
     def _cmd_get_interval(self, p, m) -> int:
         mid = _int(p[0])
@@ -659,10 +718,17 @@ class Vehicle:
             for agent in self.world.kill(self.id, t) - {self.id}:
                 self.world_changed(agent)
             self.gripper_state = self.world.gripper_state(self.id)
+        if self.rebooting_until is not None and t >= self.rebooting_until:
+            self._boot(t)
         if not self.alive:
             self.dyn.step(dt, None, False)
             return
         target = self._target(t) if self.armed else None
+        if target is not None and target.pos is not None and self.kind == "uav" \
+                and not self.realism.is_ideal:
+            # the position loop holds the *estimate* at target + hover offset
+            o, e = self.dist.hover_offset(t), self.dist.estimate_error(t)
+            target = replace(target, pos=tuple(p + a - b for p, a, b in zip(target.pos, o, e)))
         self.dyn.step(dt, target, self.armed)
         self.battery_pct = max(0.0, self.battery_pct - self._drain_rate() * dt)
         self._failsafes(t)
@@ -734,6 +800,7 @@ _COMMANDS = {
     511: Vehicle._cmd_message_interval,
     510: Vehicle._cmd_get_interval,
     512: Vehicle._cmd_request_message,
+    246: Vehicle._cmd_reboot,
     520: _send_then_ack(148),
     410: _send_then_ack(242),
 }

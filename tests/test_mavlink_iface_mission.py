@@ -10,7 +10,7 @@ import pytest
 
 from mavlink_iface.link import Link, LinkError, mav
 from mavlink_iface.mission import MissionItem, download, upload, upload_verified
-from sitl_mock import Faults, Simulation
+from sitl_mock import Faults, Realism, Simulation
 from sitl_mock.link import unused_udp_port
 
 
@@ -29,7 +29,7 @@ def sim_link(mission1):
     made = []
 
     def make(flavour="px4", faults=None):
-        sim = Simulation.from_mission(mission1, speedup=5.0, flavour=flavour, faults=faults,
+        sim = Simulation.from_mission(mission1, realism=Realism.ideal(), speedup=5.0, flavour=flavour, faults=faults,
                                       ports={a.id: 0 for a in mission1.agents}).start()
         conn = next(c for c in sim.connections() if c.agent == "uav1")
         link = Link("uav1", conn.url, conn.system_id, sim.clock, flavour=flavour).open()

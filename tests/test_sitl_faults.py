@@ -8,13 +8,13 @@ import time
 
 import pytest
 
-from sitl_mock import Faults, Simulation
+from sitl_mock import Faults, Realism, Simulation
 from sitl_mock.client import Client
 
 
 def sim_with(mission, **faults):
     faults.setdefault("arm_ready_after_s", 0.2)
-    return Simulation.from_mission(mission, speedup=10.0, ports={a.id: 0 for a in mission.agents},
+    return Simulation.from_mission(mission, realism=Realism.ideal(), speedup=10.0, ports={a.id: 0 for a in mission.agents},
                                    faults=Faults(**faults))
 
 

@@ -10,7 +10,7 @@ import time
 import pytest
 
 from planner import wall as geometry
-from sitl_mock import Faults, Simulation
+from sitl_mock import Faults, Realism, Simulation
 from sitl_mock.client import Client
 
 MASK_POS_YAW = 2552
@@ -41,7 +41,7 @@ class Streamer:
 
 @pytest.fixture
 def sim(mission1):
-    s = Simulation.from_mission(mission1, speedup=10.0, ports={a.id: 0 for a in mission1.agents},
+    s = Simulation.from_mission(mission1, realism=Realism.ideal(), speedup=10.0, ports={a.id: 0 for a in mission1.agents},
                                 faults=Faults(arm_ready_after_s=1.0))
     with s:
         yield s

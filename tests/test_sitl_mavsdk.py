@@ -25,7 +25,7 @@ from mavsdk.plugins.offboard import PositionNedYaw, VelocityBodyYawspeed  # noqa
 from mavsdk.plugins.telemetry import FlightMode, LandedState  # noqa: E402
 
 from planner.mission import load_mission  # noqa: E402
-from sitl_mock import Faults, Simulation  # noqa: E402
+from sitl_mock import Faults, Realism, Simulation  # noqa: E402
 
 
 PORT_BASE = 15741
@@ -203,7 +203,7 @@ def mission2():
 
 def test_mavsdk_flies_four_vehicles_at_once(mission2):
     ports = {a.id: PORT_BASE + k for k, a in enumerate(mission2.agents)}
-    sim = Simulation.from_mission(mission2, speedup=10.0, ports=ports,
+    sim = Simulation.from_mission(mission2, realism=Realism.ideal(), speedup=10.0, ports=ports,
                                   faults=Faults(arm_ready_after_s=2.0))
     roles = {"uav1": offboard_flight, "uav2": mission_flight, "uav3": action_only,
              "ugv1": rover_drive}
@@ -237,7 +237,7 @@ def test_mavsdk_ardupilot_flavour(mission1):
     """MAVSDK changes its whole behaviour for ArduPilot (GUIDED + NAV_TAKEOFF, C-cast params):
     a copter takes off and flies offboard, the rover drives on body velocity in GUIDED."""
     ports = {a.id: PORT_BASE + 10 + k for k, a in enumerate(mission1.agents)}
-    sim = Simulation.from_mission(mission1, speedup=10.0, flavour="ardupilot", ports=ports,
+    sim = Simulation.from_mission(mission1, realism=Realism.ideal(), speedup=10.0, flavour="ardupilot", ports=ports,
                                   faults=Faults(arm_ready_after_s=1.0))
 
     async def copter(p: Plugins, v) -> None:
@@ -295,7 +295,7 @@ def test_mavsdk_recovers_from_dropped_acks(mission1):
     succeeds."""
     ports = {a.id: PORT_BASE + 20 + k for k, a in enumerate(mission1.agents)}
     faults = Faults(arm_ready_after_s=1.0, drop_command_ack={400: 1}, drop_mission_ack=1)
-    sim = Simulation.from_mission(mission1, speedup=10.0, ports=ports, faults=faults)
+    sim = Simulation.from_mission(mission1, realism=Realism.ideal(), speedup=10.0, ports=ports, faults=faults)
     v = sim.vehicle("uav1")
 
     async def main():

@@ -9,7 +9,7 @@ import time
 import pytest
 
 from planner import wall as geometry
-from sitl_mock import Faults, Simulation
+from sitl_mock import Faults, Realism, Simulation
 from sitl_mock.client import Client
 
 REL = 6          # MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
@@ -19,7 +19,7 @@ TAKEOFF, WAYPOINT, LOITER_TIME, LAND, GRIPPER = 22, 16, 19, 21, 211
 
 @pytest.fixture
 def sim(mission1):
-    s = Simulation.from_mission(mission1, speedup=10.0, ports={a.id: 0 for a in mission1.agents},
+    s = Simulation.from_mission(mission1, realism=Realism.ideal(), speedup=10.0, ports={a.id: 0 for a in mission1.agents},
                                 faults=Faults(arm_ready_after_s=0.5))
     with s:
         yield s
@@ -27,7 +27,7 @@ def sim(mission1):
 
 @pytest.fixture
 def ardu(mission1):
-    s = Simulation.from_mission(mission1, speedup=10.0, flavour="ardupilot",
+    s = Simulation.from_mission(mission1, realism=Realism.ideal(), speedup=10.0, flavour="ardupilot",
                                 ports={a.id: 0 for a in mission1.agents},
                                 faults=Faults(arm_ready_after_s=0.5))
     with s:

@@ -10,7 +10,7 @@ import time
 
 import pytest
 
-from sitl_mock import Faults, Simulation
+from sitl_mock import Faults, Realism, Simulation
 from sitl_mock.client import Client
 from sitl_mock.link import unused_udp_port
 
@@ -23,7 +23,7 @@ MASK_VEL = 3527
 
 def make_sim(mission, flavour=None, ready=0.5, ports=None, **faults):
     ports = ports or {a.id: 0 for a in mission.agents}
-    return Simulation.from_mission(mission, speedup=10.0, flavour=flavour, ports=ports,
+    return Simulation.from_mission(mission, realism=Realism.ideal(), speedup=10.0, flavour=flavour, ports=ports,
                                    faults=Faults(arm_ready_after_s=ready, **faults))
 
 

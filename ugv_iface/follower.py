@@ -4,6 +4,14 @@ forward speed and yaw rate, with jerk-limited ramps (ruckig 1-DoF profiles).
 Phases: turn in place to face the goal, drive the straight line (a distance profile, with
 along-track and heading feedback), turn in place to the goal heading.  Pure: `command`
 takes the time and the pose and returns what to send.
+
+A drive finishes only when the along-track AND the cross-track error are both within
+`tol_m` and the heading within `tol_yaw`.  A real rover's speed loop has a dead band (and
+its speed estimate a bias): a speed proportional to a few cm of error never moves it, so
+the final approach and the final turn command at least `min_speed` / `min_yaw_rate`
+while outside the tolerance.  A drive that ends off the goal (cross-track error, or
+pushed off while turning) re-approaches from where it stands, up to `attempts` times in
+all; then the command says `failed` with the errors.
 """
 
 from __future__ import annotations
@@ -39,6 +47,7 @@ class Command:
     forward: float          # m/s
     yaw_rate: float         # rad/s, ENU (counter-clockwise)
     done: bool = False
+    failed: str = ""        # why the drive gave up ("" = it did not)
 
 
 def arm_pose(target_xy: tuple[float, float], yaw: float, arm_offset: tuple[float, float]
@@ -49,17 +58,30 @@ def arm_pose(target_xy: tuple[float, float], yaw: float, arm_offset: tuple[float
 
 
 class PathFollower:
-    def __init__(self, goal: Pose, limits: DriveLimits, tol_m: float = 0.008,
-                 tol_yaw: float = 0.004):
+    def __init__(self, goal: Pose, limits: DriveLimits, tol_m: float = 0.02,
+                 tol_yaw: float = 0.01, min_speed: float = 0.0, min_yaw_rate: float = 0.0,
+                 attempts: int = 3):
         self.goal = goal
         self.lim = limits
         self.tol_m = tol_m
         self.tol_yaw = tol_yaw
+        self.min_speed = min_speed
+        self.min_yaw_rate = min_yaw_rate
+        self.attempts = attempts
+        self.approaches = 0          # straight-line approaches started
         self.phase = "start"
         self._profile = None
         self._t0 = 0.0
+        self._turn_from = 0.0
         self._line: tuple[float, float, float, float] | None = None   # x0, y0, ux, uy
         self._length = 0.0
+
+    def errors(self, pose: Pose) -> tuple[float, float, float]:
+        """(along, cross, heading) error of `pose` against the goal, in the goal's frame."""
+        g = self.goal
+        c, s = math.cos(g.yaw), math.sin(g.yaw)
+        dx, dy = pose.x - g.x, pose.y - g.y
+        return (dx * c + dy * s, -dx * s + dy * c, wrap(pose.yaw - g.yaw))
 
     def _turn_profile(self, yaw: float, target: float, t: float) -> None:
         lim = self.lim
@@ -68,34 +90,58 @@ class PathFollower:
         self._turn_from = yaw
         self._t0 = t
 
+    def _floor(self, value: float, error: float, tol: float, floor: float) -> float:
+        """At least `floor` in the error's direction while the error is beyond `tol`."""
+        if abs(error) <= tol:
+            return 0.0 if abs(value) < floor else value
+        return math.copysign(max(abs(value), floor), error)
+
+    def _restart(self, pose: Pose, t: float) -> Command | None:
+        """Approach the goal again from here (or give up)."""
+        dist = math.hypot(self.goal.x - pose.x, self.goal.y - pose.y)
+        if dist <= self.tol_m:
+            self.phase = "align"
+            self._turn_profile(pose.yaw, self.goal.yaw, t)
+            return None
+        if self.approaches >= self.attempts:
+            along, cross, head = self.errors(pose)
+            self.phase = "failed"
+            return Command(0.0, 0.0, False,
+                           f"did not reach the goal pose after {self.approaches} approach(es): "
+                           f"along-track {along:+.3f} m, cross-track {cross:+.3f} m, heading "
+                           f"{head:+.3f} rad (tolerance {self.tol_m:g} m, {self.tol_yaw:g} rad)")
+        self.phase = "face"
+        self._turn_profile(pose.yaw, math.atan2(self.goal.y - pose.y, self.goal.x - pose.x), t)
+        return None
+
     def command(self, t: float, pose: Pose) -> Command:
         g = self.goal
-        dist = math.hypot(g.x - pose.x, g.y - pose.y)
         if self.phase == "start":
-            if dist > self.tol_m * 2:
-                self.phase = "face"
-                self._turn_profile(pose.yaw, math.atan2(g.y - pose.y, g.x - pose.x), t)
-            else:
-                self.phase = "align"
-                self._turn_profile(pose.yaw, g.yaw, t)
+            stop = self._restart(pose, t)
+            if stop is not None:
+                return stop
+        if self.phase == "failed":
+            along, cross, head = self.errors(pose)
+            return Command(0.0, 0.0, False, "drive failed: along-track "
+                           f"{along:+.3f} m, cross-track {cross:+.3f} m")
         if self.phase in ("face", "align"):
             p, v, _ = self._profile.at_time(t - self._t0)
             ref = wrap(self._turn_from + p[0])
             rate = v[0] + K_HEADING * wrap(ref - pose.yaw)
             if t - self._t0 >= self._profile.duration:
-                final = self.goal.yaw if self.phase == "align" else ref
-                if abs(wrap(final - pose.yaw)) <= (self.tol_yaw if self.phase == "align" else 0.05):
+                final = g.yaw if self.phase == "align" else ref
+                err = wrap(final - pose.yaw)
+                tol = self.tol_yaw if self.phase == "align" else 0.05
+                if abs(err) <= tol:
                     if self.phase == "align":
-                        self.phase = "done"
-                        return Command(0.0, 0.0, True)
-                    self.phase = "drive"
-                    ux, uy = (g.x - pose.x) / max(dist, 1e-9), (g.y - pose.y) / max(dist, 1e-9)
-                    self._line = (pose.x, pose.y, ux, uy)
-                    self._length = dist
-                    lim = self.lim
-                    self._profile = plan_1d(0.0, 0.0, dist, lim.v, lim.a, lim.j)
-                    self._t0 = t
-                    return Command(0.0, 0.0)
+                        along, cross, _ = self.errors(pose)
+                        if abs(along) <= self.tol_m and abs(cross) <= self.tol_m:
+                            self.phase = "done"
+                            return Command(0.0, 0.0, True)
+                        stop = self._restart(pose, t)      # turning pushed it off the goal
+                        return stop or Command(0.0, 0.0)
+                    return self._start_line(pose, t)
+                rate = self._floor(K_HEADING * err, err, tol / 2, self.min_yaw_rate)
             return Command(0.0, _clamp(rate, self.lim.yaw_rate * 1.2))
         if self.phase == "drive":
             x0, y0, ux, uy = self._line
@@ -105,14 +151,33 @@ class PathFollower:
             speed = v[0] + K_ALONG * (p[0] - along)
             heading = math.atan2(uy, ux) - _clamp(K_CROSS * cross, 0.5)
             rate = K_HEADING * wrap(heading - pose.yaw)
-            finished = t - self._t0 >= self._profile.duration and \
-                abs(self._length - along) <= self.tol_m
-            if finished:
-                self.phase = "align"
-                self._turn_profile(pose.yaw, g.yaw, t)
-                return Command(0.0, 0.0)
+            if t - self._t0 >= self._profile.duration:
+                rest = self._length - along
+                if abs(rest) <= self.tol_m:
+                    # along-track done; the cross-track error must be within tolerance too
+                    if abs(cross) <= self.tol_m:
+                        self.phase = "align"
+                        self._turn_profile(pose.yaw, g.yaw, t)
+                        return Command(0.0, 0.0)
+                    stop = self._restart(pose, t)
+                    return stop or Command(0.0, 0.0)
+                # final approach: at least min_speed, so a rover with a dead band converges
+                speed = self._floor(K_ALONG * rest, rest, self.tol_m / 2, self.min_speed)
             return Command(_clamp(speed, self.lim.v), _clamp(rate, self.lim.yaw_rate))
-        return Command(0.0, 0.0, True)
+        return Command(0.0, 0.0, self.phase == "done")
+
+    def _start_line(self, pose: Pose, t: float) -> Command:
+        g = self.goal
+        dist = math.hypot(g.x - pose.x, g.y - pose.y)
+        self.phase = "drive"
+        self.approaches += 1
+        ux, uy = (g.x - pose.x) / max(dist, 1e-9), (g.y - pose.y) / max(dist, 1e-9)
+        self._line = (pose.x, pose.y, ux, uy)
+        self._length = dist
+        lim = self.lim
+        self._profile = plan_1d(0.0, 0.0, dist, lim.v, lim.a, lim.j)
+        self._t0 = t
+        return Command(0.0, 0.0)
 
 
 def _clamp(v: float, limit: float) -> float:
