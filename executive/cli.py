@@ -46,6 +46,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "config's)")
     d.add_argument("--solver", default="gpgp", help="planner engine (default gpgp)")
     d.add_argument("--quiet", action="store_true", help="no progress lines")
+    from sitl_mock.cli import add_realism_args
+    add_realism_args(d)
     d.set_defaults(handler=cmd_demo)
 
 
@@ -123,7 +125,13 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 def cmd_demo(args: argparse.Namespace) -> int:
     from executive.demo import run_demo
+    from sitl_mock.cli import realism_from_args
 
+    try:
+        realism = realism_from_args(args)
+    except ValueError as exc:
+        print(f"error: realism: {exc}", file=sys.stderr)
+        return 2
     return run_demo(args.mission, Path(args.output), speedup=args.speedup,
                     flavour=args.flavour, solver=args.solver, progress=not args.quiet,
-                    say=_say)
+                    say=_say, realism=realism)

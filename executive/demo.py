@@ -33,13 +33,14 @@ def plan_for(mission, solver: str, say: Callable[[str], None]):
 def fly_in_mock(mission, plan, out_dir: Path | None, speedup: float = 5.0,
                 flavour: str | None = None, faults=None, progress: bool = True,
                 say: Callable[[str], None] = print, configs: dict | None = None,
-                unreachable: tuple[str, ...] = ()) -> RunResult:
+                unreachable: tuple[str, ...] = (), realism=None) -> RunResult:
     """Fly `plan` in a fresh in-process Simulation of `mission`; returns the run result.
 
     The simulated vehicles take free UDP ports (so runs never collide with anything else on
     the machine) and the executive's configs are pointed at them.  configs: the executive's
     agent configs (default: the mission's); unreachable: agents whose link is pointed at a
-    port nobody answers on (a vehicle that is off)."""
+    port nobody answers on (a vehicle that is off); realism: the mock's
+    sitl_mock.realism.Realism (None: its realistic defaults; Realism.ideal(): exact)."""
     from sitl_mock import Simulation
     from sitl_mock.link import unused_udp_port
 
@@ -47,7 +48,7 @@ def fly_in_mock(mission, plan, out_dir: Path | None, speedup: float = 5.0,
     if flavour:
         configs = {k: replace(c, autopilot=flavour) for k, c in configs.items()}
     sim = Simulation.from_mission(mission, speedup=speedup, flavour=flavour, faults=faults,
-                                  ports={a.id: 0 for a in mission.agents})
+                                  ports={a.id: 0 for a in mission.agents}, realism=realism)
     with sim:
         for c in sim.connections():
             if c.agent in configs:
@@ -62,7 +63,7 @@ def fly_in_mock(mission, plan, out_dir: Path | None, speedup: float = 5.0,
 
 def run_demo(mission_path: str | None, out_dir: Path, speedup: float = 5.0,
              flavour: str | None = None, solver: str = "gpgp", progress: bool = True,
-             say: Callable[[str], None] = print) -> int:
+             say: Callable[[str], None] = print, realism=None) -> int:
     from mortar.paths import DEFAULT_MISSION
     from planner.mission import load_mission
     from planner.plan import write_plan
@@ -72,8 +73,12 @@ def run_demo(mission_path: str | None, out_dir: Path, speedup: float = 5.0,
     plan = plan_for(mission, solver, say)
     out_dir.mkdir(parents=True, exist_ok=True)
     write_plan(plan, out_dir / "plan.json")
-    say(f"starting the SITL mock ({flavour or 'per-config'} flavour) at {speedup:g}x speed-up")
-    result = fly_in_mock(mission, plan, out_dir, speedup, flavour, progress=progress, say=say)
+    from sitl_mock.realism import Realism
+    realism = realism if realism is not None else Realism()
+    say(f"starting the SITL mock ({flavour or 'per-config'} flavour) at {speedup:g}x speed-up, "
+        f"realism {realism.describe()}")
+    result = fly_in_mock(mission, plan, out_dir, speedup, flavour, progress=progress, say=say,
+                         realism=realism)
     wall_s = time.monotonic() - started
     if result.refused:
         say(f"demo failed: not started — {result.refused}")

@@ -3,8 +3,9 @@
 Settled means: within tolerance and slow enough over a short window — the median of the
 position samples of the last `window_s` (at least `samples` of them) is within the
 horizontal and the vertical tolerance, the median reported speed is at most `speed`,
-and the vehicle did not drift (the medians of the window's first and second halves lie
-within the tolerance of each other).  Neither one sample nor perfect stillness: noise of
+and the vehicle does not drift: its median velocity (per axis, so noise cancels and a
+steady drift does not) would carry it less than the tolerance over the window, and the
+medians of the window's first and second halves lie within the tolerance of each other.  Neither one sample nor perfect stillness: noise of
 a few cm on single samples is fine, a steady drift through the target is not.
 
 `steady` (slow, no drift, not closing in on the target, but off target) is what lets the
@@ -86,6 +87,8 @@ class SettleWindow:
         med = tuple(statistics.median(e[k] for _, e, _ in s) for k in range(3))
         exy, ez = math.hypot(med[0], med[1]), abs(med[2])
         speed = statistics.median(math.sqrt(sum(x * x for x in v)) for _, _, v in s)
+        vel = [statistics.median(v[k] for _, _, v in s) for k in range(3)]
+        creep = math.sqrt(sum(x * x for x in vel)) * r.window_s     # m over the window
         closing = statistics.median(-sum(a * b for a, b in zip(e, v)) / max(math.dist(e, (0, 0, 0)), 1e-6)
                                     for _, e, v in s)
         half = len(s) // 2
@@ -98,7 +101,7 @@ class SettleWindow:
         full = len(s) >= r.samples and s[-1][0] - s[0][0] >= r.window_s * 0.75
         slow = speed <= r.speed
         within = exy <= r.tol_xy and ez <= r.tol_z
-        settled = full and slow and within and drift <= max(r.tol_xy, r.tol_z)
+        settled = full and slow and within and max(drift, creep) <= min(r.tol_xy, r.tol_z)
         tol = min(r.tol_xy, r.tol_z)
         steady = full and slow and drift <= tol / 2 and closing <= tol / 2
         return Verdict(settled, steady, med, exy, ez, speed, drift, len(s), closing)

@@ -73,6 +73,8 @@ class RequestPolicy:
     retry_s: float = 2.0          # re-request messages still missing after this long
     retries: int = 5              # ... this many times per (re)connection
     fallback_after: int = 1       # ArduPilot: REQUEST_DATA_STREAM after this many unanswered rounds
+    stale_periods: float = 10.0   # a stream silent this many of its periods (and >= stale_s) ...
+    stale_s: float = 3.0          # ... was forgotten by the vehicle (a reboot): ask again
 
 
 class StreamRequester:
@@ -133,9 +135,19 @@ class StreamRequester:
             self.fallback = True
             self._data_streams(None)
 
+    def stale(self, now: float, seen: dict[str, float]) -> list[Wanted]:
+        p = self.policy
+        return [w for w in self.wanted if w.name in seen and
+                now - seen[w.name] > max(p.stale_s, p.stale_periods / w.rate_hz)]
+
     def tick(self, now: float, seen: dict[str, float]) -> None:
-        """Re-request what has not arrived since the last round, a few times."""
+        """Re-request what has not arrived since the last round (a few times), and
+        everything when streams that did arrive fall silent (the vehicle forgot them)."""
         if self.requested_at is None or now - self.requested_at < self.policy.retry_s:
+            return
+        stale = self.stale(now, seen)
+        if stale:
+            self.restart(now, "streams stopped: " + ", ".join(w.name for w in stale))
             return
         missing = self.missing(seen, self.since)
         if not missing or self.rounds > self.policy.retries:

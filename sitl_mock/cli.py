@@ -55,7 +55,39 @@ def register(sub) -> None:
     f.add_argument("--arm-ready-after", type=float, metavar="S",
                    help="arming is refused before simulated time S (default 2)")
     f.add_argument("--seed", type=int, help="random seed of the faults")
+    add_realism_args(p)
     p.set_defaults(handler=run)
+
+
+def add_realism_args(p) -> None:
+    """The realism flags (sitl_mock.realism), shared by `mortar sitl` and `mortar demo`."""
+    r = p.add_argument_group("realism (default: like real ArduPilot/PX4 SITL; see docs/sitl.md)")
+    r.add_argument("--ideal", action="store_true",
+                   help="exact dynamics: no lag, offsets, noise or dead band; default streams")
+    r.add_argument("--hover-offset", type=float, metavar="M",
+                   help="copter hover offset from estimator bias, m (default 0.03)")
+    r.add_argument("--position-noise", type=float, metavar="M",
+                   help="noise on the reported position, m per axis (default 0.008)")
+    r.add_argument("--rover-dead-band", type=float, metavar="MPS",
+                   help="rover speed-loop dead band, m/s (default 0.08)")
+    r.add_argument("--gusts", type=float, metavar="MPS2",
+                   help="wind gusts, peak horizontal acceleration m/s^2 (default 0: calm)")
+    r.add_argument("--realism-seed", type=int, metavar="N", help="seed of the disturbances")
+
+
+def realism_from_args(args):
+    from sitl_mock.realism import Realism
+
+    base = Realism.ideal() if args.ideal else Realism()
+    changes = {key: getattr(args, attr) for attr, key in (
+        ("hover_offset", "hover_offset_m"), ("position_noise", "position_noise_m"),
+        ("rover_dead_band", "rover_dead_band_mps"), ("gusts", "gust_accel"),
+        ("realism_seed", "seed")) if getattr(args, attr, None) is not None}
+    for key, value in changes.items():
+        if key != "seed" and value < 0:
+            raise ValueError(f"--{key.split('_m')[0].replace('_', '-')} must not be negative, "
+                             f"got {value:g}")
+    return base.with_changes(**changes)
 
 
 def faults_from_args(args):
@@ -90,10 +122,16 @@ def run(args) -> int:
     except (ValueError, OSError) as exc:
         print(f"error: faults: {exc}", file=sys.stderr)
         return 1
+    try:
+        realism = realism_from_args(args)
+    except ValueError as exc:
+        print(f"error: realism: {exc}", file=sys.stderr)
+        return 1
     ports = {a.id: (a.port or 0) + args.port_offset for a in mission.agents}
     try:
         sim = Simulation.from_mission(mission, speedup=args.speedup, flavour=args.flavour,
-                                      faults=faults, host=args.host, ports=ports)
+                                      faults=faults, host=args.host, ports=ports,
+                                      realism=realism)
     except OSError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1
@@ -102,7 +140,7 @@ def run(args) -> int:
     try:
         sim.start()
         print(f"mortar sitl: {mission.name}, {len(sim.vehicles)} vehicles, speed-up "
-              f"{args.speedup:g}x  (Ctrl-C to stop)")
+              f"{args.speedup:g}x, realism {realism.describe()}  (Ctrl-C to stop)")
         for c in sim.connections():
             print(f"  {c.agent:<8} {c.kind} sysid {c.system_id:<3} {c.flavour:<9} "
                   f"connect: {c.url}")

@@ -33,7 +33,7 @@ FORCE_MAGIC = 21196
 ARDU_GUIDED_TIMEOUT_S = 3.0   # ArduPilot: velocity targets expire after this (wall s)
 LAND_SPEED = 0.7
 AIRBORNE_Z = 0.3              # above ground: counts as having taken off
-REBOOT_S = 2.0                # simulated seconds a rebooting vehicle stays silent
+REBOOT_S = 5.0                # simulated seconds a rebooting vehicle stays silent
 
 
 class Vehicle:

@@ -11,7 +11,8 @@ its speed estimate a bias): a speed proportional to a few cm of error never move
 the final approach and the final turn command at least `min_speed` / `min_yaw_rate`
 while outside the tolerance.  A drive that ends off the goal (cross-track error, or
 pushed off while turning) re-approaches from where it stands, up to `attempts` times in
-all; then the command says `failed` with the errors.
+all (a final approach that takes longer than FINAL_APPROACH_S counts as one); then the
+command says `failed` with the errors.
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ from mavlink_iface.frames import rotate, wrap
 K_ALONG = 1.0          # along-track error -> speed (1/s)
 K_HEADING = 2.5        # heading error -> yaw rate (1/s)
 K_CROSS = 1.5          # cross-track error -> heading correction (rad/m)
+FINAL_APPROACH_S = 10.0  # a final approach (after the profile) longer than this starts over
 
 
 @dataclass(frozen=True)
@@ -153,9 +155,10 @@ class PathFollower:
             rate = K_HEADING * wrap(heading - pose.yaw)
             if t - self._t0 >= self._profile.duration:
                 rest = self._length - along
-                if abs(rest) <= self.tol_m:
+                if abs(rest) <= self.tol_m or \
+                        t - self._t0 > self._profile.duration + FINAL_APPROACH_S:
                     # along-track done; the cross-track error must be within tolerance too
-                    if abs(cross) <= self.tol_m:
+                    if abs(cross) <= self.tol_m and abs(rest) <= self.tol_m:
                         self.phase = "align"
                         self._turn_profile(pose.yaw, g.yaw, t)
                         return Command(0.0, 0.0)
