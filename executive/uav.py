@@ -20,6 +20,7 @@ from mavlink_iface.telemetry import GRIPPER_HOLDING, IN_AIR, ON_GROUND, TAKEOFF
 from planner.plan import Action
 
 PLACE_CLEARANCE_M = 0.01   # brick bottom above its support when released
+TRIM_MAX_AGE_S = 60.0      # a hover offset learned longer ago than this is not used
 GRASP_WAIT_S = 3.0         # for the gripper to report holding
 TAKEOFF_TOL_M = 0.3
 
@@ -34,6 +35,8 @@ class UavRunner(Runner):
         self.stream_since: float | None = None
         self.flavour = c.autopilot
         self.settle_rule = SettleRule.from_tolerances(c.tolerances)
+        self.trim: tuple[float, float, float] = (0.0, 0.0, 0.0)   # learned hover offset
+        self.trim_t: float | None = None
 
     # -- frame ----------------------------------------------------------------------------
     def frame_home(self) -> tuple[float, float, float]:
@@ -107,15 +110,24 @@ class UavRunner(Runner):
         if abs(p[2] - z) > 0.05 or (self.current and self.current.partners):
             yield from self.fly((p[0], p[1], z), step)
 
-    def settle(self, what: str) -> Iterator:
-        """Hover at the setpoint until settled (executive/settle.py: median of a short window
-        within the tolerance, slow, not drifting).  A vehicle that holds steady but off
-        target — or has not settled within tolerances.settle_timeout_s — re-approaches
-        (tolerances.reapproaches times, default once) with its median error taken off the
-        setpoint; then the action fails.  Logs "settled" with the time and the error."""
+    def trimmed(self, goal) -> tuple[float, float, float]:
+        """The setpoint that brings the vehicle to `goal`, given the hover offset it showed
+        at its last settle (a real copter holds a few cm off target, slowly varying); an
+        offset older than TRIM_MAX_AGE_S is forgotten."""
+        if self.trim_t is None or self.now - self.trim_t > TRIM_MAX_AGE_S:
+            return tuple(goal)
+        return tuple(goal[k] - self.trim[k] for k in range(3))
+
+    def settle(self, what: str, goal=None) -> Iterator:
+        """Hover until settled at `goal` (default: the setpoint) — executive/settle.py: the
+        median of a short window within the tolerance, slow, not drifting.  A vehicle that
+        holds steady but off target, or has not settled within
+        tolerances.settle_timeout_s, re-approaches (tolerances.reapproaches times, default
+        once) with its median error taken off the setpoint; then the action fails.  Logs
+        "settled" with the time and the error, and keeps the offset for the next time."""
         tol = self.cfg.tolerances
         window = SettleWindow(self.settle_rule)
-        goal = self.sp.pos               # where the gripping point must end up
+        goal = tuple(self.sp.pos if goal is None else goal)   # where the vehicle must be
         start = attempt = self.now
         approaches = 0
         last_t = None
@@ -152,6 +164,9 @@ class UavRunner(Runner):
                     attempt = self.now
                     continue
             yield
+        # the offset it holds: measured error plus what the setpoint already corrects
+        self.trim = tuple(verdict.error[k] + goal[k] - self.sp.pos[k] for k in range(3))
+        self.trim_t = self.now
         self.log("settled", f"{what}: {self.now - start:.2f} s, xy {verdict.error_xy:.4f} m, "
                  f"z {verdict.error_z:.4f} m, speed {verdict.speed:.3f} m/s, "
                  f"reapproaches {approaches}")
@@ -280,8 +295,8 @@ class UavRunner(Runner):
     def pick_up(self, a: Action) -> Iterator:
         yaw = math.radians(a.yaw_deg)
         low = self.body_point((a.target[0], a.target[1], self._grip_height(a)), yaw)
-        yield from self.fly(low, "descend")
-        yield from self.settle("over the brick")
+        yield from self.fly(self.trimmed(low), "descend")
+        yield from self.settle("over the brick", low)
         yield from self.meet("grab")
         yield from self.grip(True, a)
         yield from self.meet("held")
@@ -292,8 +307,8 @@ class UavRunner(Runner):
         yaw = math.radians(a.yaw_deg)
         low = self.body_point((a.target[0], a.target[1], self._grip_height(a, PLACE_CLEARANCE_M)),
                               yaw)
-        yield from self.fly(low, "descend")
-        yield from self.settle("over the slot")
+        yield from self.fly(self.trimmed(low), "descend")
+        yield from self.settle("over the slot", low)
         if self.link.tel.gripper is not None and self.link.tel.gripper != GRIPPER_HOLDING \
                 and self.cfg.gripper.confirm == "gripper_state":
             raise self.fail(f"no brick in the gripper before release (gripper reports "

@@ -40,7 +40,7 @@ class Realism:
     # hover offset (controller + estimator bias), seen in reported and true position
     hover_offset_m: float = 0.03         # horizontal magnitude (varies by ± a third)
     hover_offset_z_m: float = 0.01       # vertical magnitude
-    hover_offset_period_s: float = 120.0  # the offset's direction turns once per this long
+    hover_offset_period_s: float = 600.0  # the offset's direction turns once per this long
     # reported vs true position
     estimate_error_m: float = 0.008      # slowly varying, per axis amplitude
     position_noise_m: float = 0.008      # white noise per LOCAL_POSITION_NED, σ per axis

@@ -265,7 +265,7 @@ def test_preflight_learns_the_ground_from_the_resting_vehicle(ardupilot, mission
 
 def test_the_hover_offset_stays_in_the_range_real_sitl_shows():
     d = Disturbances(Realism(seed=3), 1)
-    mags = [math.hypot(*d.hover_offset(t)[:2]) for t in range(0, 600, 3)]
+    mags = [math.hypot(*d.hover_offset(t)[:2]) for t in range(0, 4000, 10)]
     assert 0.019 <= min(mags) and max(mags) <= 0.041
     assert max(mags) - min(mags) > 0.01          # it varies
     assert Disturbances(Realism.ideal(), 1).hover_offset(10.0) == (0.0, 0.0, 0.0)
