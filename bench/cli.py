@@ -60,6 +60,29 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="markdown file whose scaling section is rewritten (default: print only)")
     s.set_defaults(handler=cmd_scaling)
 
+    r = bsub.add_parser("realism", help="the plan flown in the realistic SITL mock",
+                        description="Fly the gpgp plan end to end in the SITL mock with "
+                                    "realism on (missions x flavours x seeds): wall right, "
+                                    "worst true slot error, settle times, executed/planned "
+                                    "makespan; then release accuracy and completion against "
+                                    "one realism parameter (the hover offset by default).")
+    r.add_argument("--missions", default="paper_mission1,paper_mission2", metavar="LIST")
+    r.add_argument("--flavours", default="px4,ardupilot", metavar="LIST")
+    r.add_argument("--seeds", default="1,2,3,4,5,6,7,8,9,10", metavar="LIST")
+    r.add_argument("--speedup", type=float, default=10.0, help="default 10")
+    r.add_argument("--sweep", default="hover_offset_m", metavar="PARAM",
+                   help="Realism parameter to sweep (default hover_offset_m)")
+    r.add_argument("--values", default="0,0.02,0.04,0.06,0.08,0.12,0.16", metavar="LIST",
+                   help="its values ('' = no sweep)")
+    r.add_argument("--sweep-seeds", default="1,2", metavar="LIST")
+    r.add_argument("--sweep-mission", default="paper_mission1", metavar="NAME")
+    r.add_argument("--sweep-flavour", default="px4", choices=("px4", "ardupilot"))
+    r.add_argument("--csv", default=None, metavar="PATH",
+                   help="per-run CSV (default bench/results/realism.csv)")
+    r.add_argument("--out", default=None, metavar="MD",
+                   help="markdown file whose realism section is rewritten (default: print)")
+    r.set_defaults(handler=cmd_realism)
+
 
 def _ints(text: str, flag: str) -> list[int]:
     try:
@@ -119,3 +142,38 @@ def cmd_scaling(args: argparse.Namespace) -> int:
                             command=_command())
     except ValueError as exc:
         raise InputError([Problem("--solvers", str(exc))]) from None
+
+
+def _floats(text: str, flag: str) -> list[float]:
+    try:
+        return [float(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        raise InputError([Problem(flag, f"expected comma-separated numbers, got '{text}'")]) \
+            from None
+
+
+def cmd_realism(args: argparse.Namespace) -> int:
+    from dataclasses import fields
+    from pathlib import Path
+
+    from bench import realism
+    from sitl_mock.realism import Realism
+
+    known = {f.name for f in fields(Realism)}
+    if args.sweep not in known:
+        raise InputError([Problem("--sweep", f"unknown realism parameter '{args.sweep}' "
+                                             f"(one of {', '.join(sorted(known))})")])
+    flavours = _names(args.flavours) or []
+    bad = [f for f in flavours if f not in ("px4", "ardupilot")]
+    if bad:
+        raise InputError([Problem("--flavours", f"unknown flavour(s) {bad}")])
+    missions = _names(args.missions) or []
+    for m in missions + [args.sweep_mission]:
+        path = realism._mission_path(m)
+        if not path.exists():
+            raise InputError([Problem("--missions", f"no mission '{m}' ({path} not found)")])
+    return realism.main(missions, flavours, _ints(args.seeds, "--seeds"), args.speedup,
+                        args.sweep, _floats(args.values, "--values"),
+                        _ints(args.sweep_seeds, "--sweep-seeds"), args.sweep_mission,
+                        args.sweep_flavour, Path(args.csv or realism.DEFAULT_CSV),
+                        realism.DEFAULT_SWEEP_CSV, args.out, _command())
