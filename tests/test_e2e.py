@@ -75,11 +75,25 @@ def test_mortar_demo_builds_paper_mission1_in_px4_flavour(tmp_path, capsys):
 
 
 def test_paper_mission1_is_built_in_ardupilot_flavour(mission, plan, tmp_path):
+    # realism on (as everywhere in the e2e tests) and explicit: hover offset, noise, origin
+    # 9 cm above ground, ArduPilot streams off until the link asks for them
+    from executive.log import read_log
+    from sitl_mock import Realism
+
     result = fly_in_mock(mission, plan, tmp_path, SPEEDUP, "ardupilot", progress=False,
-                         say=quiet)
+                         say=quiet, realism=Realism(seed=3))
     check_wall(result, plan)
     assert (tmp_path / "execution.jsonl").stat().st_size > 0
     assert (tmp_path / "gantt-executed.png").exists()
+    assert any(c.name == "telemetry" and c.ok for c in result.checks)
+    settled = [r for r in read_log(tmp_path / "execution.jsonl") if r.event == "settled"]
+    releases = [r for r in settled if r.detail.startswith("over the slot")]
+    uav_pds = [a for agent, e in plan.agents.items() if agent.startswith("uav")
+               for a in e["actions"] if a.action == "PD"]
+    assert len(releases) == len(uav_pds)     # one per UAV release (both carriers of orange)
+    for r in releases:                      # the release error is logged and within 2.5 cm
+        xy, z = (float(v) for v in re.findall(r"(?:xy|z) ([0-9.]+) m", r.detail))
+        assert xy <= 0.025 and z <= 0.025, r.detail
 
 
 def test_mortar_run_refuses_when_no_vehicle_answers(tmp_path, capsys, plan):
