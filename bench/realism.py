@@ -67,10 +67,11 @@ def fly_once(mission, plan, flavour: str, realism, speedup: float, param: str, v
     for r in records:
         if r.event == "settled" and r.detail:
             m = SETTLE_RE.match(r.detail)
-            if m:
+            if m and m.group(1) != "drive":        # UAV settles (a drive's time is the drive)
                 times.append(float(m.group(2)))
-                n = int(m.group(3))
-                re_n += n if m.group(1) != "drive" else max(0, n - 1)
+                re_n += int(m.group(3))
+            elif m:
+                re_n += max(0, int(m.group(3)) - 1)  # UGV re-approaches
     s = result.summary
     wall = s.wall if s else None
     errors = [x["error_m"] for x in wall["slots"] if x["error_m"] is not None] if wall else []
@@ -173,7 +174,7 @@ def report(runs: list[Run], sweep: list[Run], speedup: float, command: str,
     if runs:
         lines += ["| mission | flavour | runs | wall right | bricks placed | worst true slot "
                   "error (cm) | mean slot error (cm) | executed ÷ planned makespan (min–max) "
-                  "| settles | settle time median / p90 / max (s) | re-approaches per run |",
+                  "| UAV settles | settle time median / p90 / max (s) | re-approaches per run (UAV + UGV) |",
                   "|---|---|---|---|---|---|---|---|---|---|---|"]
         groups: dict[tuple[str, str], list[Run]] = {}
         for r in runs:
