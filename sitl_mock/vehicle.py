@@ -44,6 +44,7 @@ class Vehicle:
         self.config = config
         self.realism = r = realism if realism is not None else Realism.ideal()
         self.dist = Disturbances(r, config.system_id)
+        self._disturbed = not r.is_ideal
         self.id = config.id
         self.kind = config.type
         self.system_id = config.system_id
@@ -197,8 +198,7 @@ class Vehicle:
 
     # --- sending -------------------------------------------------------------------------
     def send(self, msg) -> None:
-        if not self.alive or (self.rebooting_until is not None
-                              and msg.get_type() != "COMMAND_ACK"):
+        if not self.alive or self.rebooting_until is not None:
             return
         kind = msg.get_type()
         if kind == "COMMAND_ACK" and self._drop_ack(msg.command):
@@ -725,7 +725,7 @@ class Vehicle:
             return
         target = self._target(t) if self.armed else None
         if target is not None and target.pos is not None and self.kind == "uav" \
-                and not self.realism.is_ideal:
+                and self._disturbed:
             # the position loop holds the *estimate* at target + hover offset
             o, e = self.dist.hover_offset(t), self.dist.estimate_error(t)
             target = replace(target, pos=tuple(p + a - b for p, a, b in zip(target.pos, o, e)))

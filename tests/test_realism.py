@@ -333,3 +333,24 @@ def test_bad_tolerances_are_named():
     text = " ".join(str(p) for p in problems)
     assert "tolerances.settle_share" in text and "tolerances.settle_speed" in text
     assert "wobble" in text
+
+
+# --- the command-line flags ---------------------------------------------------------------
+
+def realism_of(argv):
+    import argparse
+
+    from sitl_mock.cli import add_realism_args, realism_from_args
+    p = argparse.ArgumentParser()
+    add_realism_args(p)
+    return realism_from_args(p.parse_args(argv))
+
+
+def test_realism_flags():
+    assert realism_of([]) == Realism()
+    assert realism_of(["--ideal"]).is_ideal
+    r = realism_of(["--hover-offset", "0.05", "--rover-dead-band", "0.1", "--gusts", "0.5",
+                    "--realism-seed", "7"])
+    assert (r.hover_offset_m, r.rover_dead_band_mps, r.gust_accel, r.seed) == (0.05, 0.1, 0.5, 7)
+    with pytest.raises(ValueError, match="hover-offset must not be negative"):
+        realism_of(["--hover-offset", "-0.01"])
