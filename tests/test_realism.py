@@ -354,3 +354,17 @@ def test_realism_flags():
     assert (r.hover_offset_m, r.rover_dead_band_mps, r.gust_accel, r.seed) == (0.05, 0.1, 0.5, 7)
     with pytest.raises(ValueError, match="hover-offset must not be negative"):
         realism_of(["--hover-offset", "-0.01"])
+
+
+def test_gusts_push_a_hovering_copter_only_when_switched_on():
+    def worst(r: Realism) -> float:
+        d = Disturbances(r, 1)
+        m = Multicopter((0.0, 0.0, 2.0), 0.0, Limits(2.5, 1.25, 1.5, 2.0), kp=r.kp, kv=r.kv,
+                        accel_lag_s=r.accel_lag_s, gust=d.gust)
+        w = 0.0
+        for _ in range(3000):
+            m.step(0.02, Target(pos=(0.0, 0.0, 2.0)), True)
+            w = max(w, math.hypot(m.x, m.y))
+        return w
+    assert worst(Realism()) < 1e-9
+    assert 0.01 < worst(Realism(gust_accel=0.5)) < 0.5
