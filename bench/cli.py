@@ -81,6 +81,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="per-run CSV (default bench/results/realism.csv)")
     r.add_argument("--out", default=None, metavar="MD",
                    help="markdown file whose realism section is rewritten (default: print)")
+    r.add_argument("--section", default="realism", metavar="NAME",
+                   help="name of the marked section to rewrite (default realism)")
     r.set_defaults(handler=cmd_realism)
 
 
@@ -176,4 +178,6 @@ def cmd_realism(args: argparse.Namespace) -> int:
                         args.sweep, _floats(args.values, "--values"),
                         _ints(args.sweep_seeds, "--sweep-seeds"), args.sweep_mission,
                         args.sweep_flavour, Path(args.csv or realism.DEFAULT_CSV),
-                        realism.DEFAULT_SWEEP_CSV, args.out, _command())
+                        realism.sweep_csv_of(Path(args.csv or realism.DEFAULT_CSV)),
+                        args.out, _command(),
+                        section=args.section)

@@ -23,7 +23,11 @@ from bench.report import RESULTS, machine, median, update_section, write_csv
 from mortar.paths import ROOT
 
 DEFAULT_CSV = RESULTS / "realism.csv"
-DEFAULT_SWEEP_CSV = RESULTS / "realism_sweep.csv"
+
+
+def sweep_csv_of(csv_path: Path) -> Path:
+    """The sweep's CSV beside the runs' CSV (realism.csv -> realism_sweep.csv)."""
+    return csv_path.with_name(csv_path.stem + "_sweep.csv")
 SETTLE_RE = re.compile(r"^([\w ]+): ([\d.]+) s,.*?(?:reapproaches|approaches) (\d+)")
 
 
@@ -107,10 +111,11 @@ def plan_of(mission):
 def main(missions: list[str], flavours: list[str], seeds: list[int], speedup: float,
          sweep_param: str, sweep_values: list[float], sweep_seeds: list[int],
          sweep_mission: str, sweep_flavour: str, csv_path: Path, sweep_csv: Path,
-         out: str | None, command: str, say=print) -> int:
+         out: str | None, command: str, say=None, section: str = "realism") -> int:
     from planner.mission import load_mission
     from sitl_mock.realism import Realism
 
+    say = say or (lambda text: print(text, flush=True))
     started = time.monotonic()
     runs: list[Run] = []
     for name in missions:
@@ -135,9 +140,9 @@ def main(missions: list[str], flavours: list[str], seeds: list[int], speedup: fl
         say(f"per-run CSV: {write_csv(runs, csv_path)}")
     if sweep:
         say(f"sweep CSV: {write_csv(sweep, sweep_csv)}")
-    body = report(runs, sweep, speedup, command, time.monotonic() - started)
+    body = report(runs, sweep, speedup, command, time.monotonic() - started, section)
     if out:
-        say(f"section 'realism' of {update_section('realism', body, out)} rewritten")
+        say(f"section '{section}' of {update_section(section, body, out)} rewritten")
     else:
         say(body)
     return 0
@@ -159,18 +164,49 @@ def _line(r: Run) -> str:
             + (f" — {r.failure}" if r.failure else ""))
 
 
+def _finite_max(xs) -> float:
+    xs = [x for x in xs if x is not None and math.isfinite(x)]
+    return max(xs) if xs else math.nan
+
+
+def read_runs(path: Path) -> list[Run]:
+    """Rows of a CSV written by this benchmark, back as Runs (to re-render a report)."""
+    import csv
+    from dataclasses import fields
+
+    kinds = {f.name: f.type for f in fields(Run)}
+    out = []
+    with open(path, newline="", encoding="utf-8") as fh:
+        for row in csv.DictReader(fh):
+            values = {}
+            for k, v in row.items():
+                t = kinds.get(k)
+                if t == "bool":
+                    values[k] = v == "True"
+                elif t == "int":
+                    values[k] = int(v)
+                elif t == "float":
+                    values[k] = float(v) if v != "" else math.nan
+                else:
+                    values[k] = v
+            out.append(Run(**values))
+    return out
+
+
 def _cm(x: float) -> str:
     return "–" if x is None or not math.isfinite(x) else f"{100 * x:.1f}"
 
 
 def report(runs: list[Run], sweep: list[Run], speedup: float, command: str,
-           elapsed_s: float) -> str:
-    lines = ["## Realism: the plan flown in the mock as real autopilots behave", "",
+           elapsed_s: float, section: str = "realism") -> str:
+    title = "the plan flown in the mock as real autopilots behave"
+    lines = [f"## {section.capitalize()}: {title}" if section == "realism" else
+             f"### {section}: {title}", "",
              f"Measured by `{command}` in {elapsed_s / 60:.0f} min at {speedup:g}x speed-up on "
              f"{machine()} (shared with other jobs). Realism defaults: "
              f"{_defaults()}. Every run flies the gpgp plan with the executive through "
              "preflight (telemetry requested, ground learned), with the mock's world checking "
-             "the true brick poses. Raw rows: `bench/results/realism.csv`.", ""]
+             "the true brick poses. Raw rows: the CSV named below the command.", ""]
     if runs:
         lines += ["| mission | flavour | runs | wall right | bricks placed | worst true slot "
                   "error (cm) | mean slot error (cm) | executed ÷ planned makespan (min–max) "
@@ -186,7 +222,7 @@ def report(runs: list[Run], sweep: list[Run], speedup: float, command: str,
             lines.append(
                 f"| {mission} | {flavour} | {len(rs)} | {right}/{len(rs)} "
                 f"({100 * right / len(rs):.0f} %) | {sum(r.placed for r in rs)}/"
-                f"{sum(r.planned for r in rs)} | {_cm(max(r.worst_error_m for r in rs))} | "
+                f"{sum(r.planned for r in rs)} | {_cm(_finite_max(r.worst_error_m for r in rs))} | "
                 f"{_cm(statistics.fmean([r.mean_error_m for r in rs if math.isfinite(r.mean_error_m)] or [math.nan]))} | "
                 + (f"{statistics.median(ratios):.3f} ({min(ratios):.3f}–{max(ratios):.3f})"
                    if ratios else "–")
@@ -217,7 +253,7 @@ def report(runs: list[Run], sweep: list[Run], speedup: float, command: str,
             lines.append(
                 f"| {v:g} | {len(rs)} | {sum(r.wall_ok for r in rs)}/{len(rs)} | "
                 f"{sum(r.placed for r in rs)}/{sum(r.planned for r in rs)} | "
-                f"{_cm(max((r.worst_error_m for r in rs), default=math.nan))} | "
+                f"{_cm(_finite_max(r.worst_error_m for r in rs))} | "
                 f"{_cm(statistics.fmean(errs) if errs else math.nan)} | "
                 f"{(statistics.median(ratios) if ratios else math.nan):.3f} | "
                 f"{statistics.fmean([r.reapproaches for r in rs]):.1f} | "

@@ -98,6 +98,7 @@ class StreamRequester:
         self.fallback = False                   # REQUEST_DATA_STREAM sent in this connection
         self.reason = ""                        # why the last round was sent
         self.since: float | None = None         # clock time of the last (re)connection
+        self._next_check = 0.0
 
     def missing(self, seen: dict[str, float], since: float | None) -> list[Wanted]:
         """Wanted messages not received since `since` (clock seconds; None: ever)."""
@@ -143,8 +144,10 @@ class StreamRequester:
     def tick(self, now: float, seen: dict[str, float]) -> None:
         """Re-request what has not arrived since the last round (a few times), and
         everything when streams that did arrive fall silent (the vehicle forgot them)."""
-        if self.requested_at is None or now - self.requested_at < self.policy.retry_s:
+        if self.requested_at is None or now - self.requested_at < self.policy.retry_s \
+                or now < self._next_check:
             return
+        self._next_check = now + 0.5            # the receive loop calls this very often
         stale = self.stale(now, seen)
         if stale:
             self.restart(now, "streams stopped: " + ", ".join(w.name for w in stale))
