@@ -15,6 +15,7 @@ from sitl_mock.clock import SimClock
 from sitl_mock.faults import Faults
 from sitl_mock.frames import DEFAULT_ORIGIN, Geo
 from sitl_mock.link import Endpoint
+from sitl_mock.realism import Realism
 from sitl_mock.signing import VehicleSigning
 from sitl_mock.vehicle import Vehicle
 from sitl_mock.world import World, WorldReport
@@ -44,8 +45,11 @@ class Simulation:
 
     def __init__(self, mission: Mission, speedup: float = 10.0, flavour: str | None = None,
                  faults: Faults | None = None, host: str = "127.0.0.1",
-                 ports: dict[str, int] | None = None, signing=None):
+                 ports: dict[str, int] | None = None, signing=None,
+                 realism: Realism | None = None):
         self.mission = mission
+        # realistic by default (sitl_mock.realism); Realism.ideal() for exact dynamics
+        self.realism = realism if realism is not None else Realism()
         self.faults = faults or Faults()
         self.clock = SimClock(speedup)
         self.host = host
@@ -77,7 +81,7 @@ class Simulation:
                     self.endpoints[ep.port] = ep
                     self._by_endpoint[ep.port] = []
                 v = Vehicle(cfg, flavour or cfg.autopilot, self.clock, self.world, self.faults,
-                            ep, self.geo)
+                            ep, self.geo, self.realism)
                 v.world_changed = self._gripper_changed
                 if signing is not None and signing.mode != "off":
                     v.signing = VehicleSigning(signing.mode, signing.keys.get(cfg.id), v.mav)
@@ -91,10 +95,12 @@ class Simulation:
     @classmethod
     def from_mission(cls, mission: Mission, speedup: float = 10.0, flavour: str | None = None,
                      faults: Faults | None = None, host: str = "127.0.0.1",
-                     ports: dict[str, int] | None = None, signing=None) -> "Simulation":
+                     ports: dict[str, int] | None = None, signing=None,
+                     realism: Realism | None = None) -> "Simulation":
         """All vehicles of the mission's team; flavour None = each agent config's autopilot;
-        ports overrides agent ports (0 = any free port); signing: a sitl_mock.signing.SimSigning."""
-        return cls(mission, speedup, flavour, faults, host, ports, signing)
+        ports overrides agent ports (0 = any free port); signing: a sitl_mock.signing.SimSigning;
+        realism None = Realism() defaults."""
+        return cls(mission, speedup, flavour, faults, host, ports, signing, realism)
 
     # --- lifecycle -----------------------------------------------------------------------
     def start(self) -> "Simulation":
