@@ -23,9 +23,11 @@ from planner.mission import Mission
 from planner.taems.model import (Method, Outcome, Relation, Resource, ResourceLink, Structure,
                                  Task, point)
 from planner.wall import Brick, horizontal_distance, wall_bricks
+from planner.zones import ZoneModel, build_zones
 
 ACTIONS = ("GP", "PU", "GW", "PD")
 ROOT = "wall"
+MODELS = ("chain", "zones")
 
 
 def brick_task(brick_id: str) -> str:
@@ -44,6 +46,31 @@ def method_label(action: str, brick_id: str, agent: str, end: int | None = None)
 
 def slot_resource(agent: str) -> str:
     return f"slot@{agent}"
+
+
+def zone_resource(zone_id: str) -> str:
+    return f"zone:{zone_id}"
+
+
+def hold_offsets(mission: Mission, brick: Brick, agent_id: str) -> tuple[float, float, float, float]:
+    """(pick before, pick after, place before, place after) in s: how long before PU / PD
+    starts and after it ends the agent is inside the zones it holds.
+
+    vertical = cruise_altitude / vz_max (a UAV's descent from, or climb to, its cruise
+    altitude; 0 for the UGV), approach = min_separation_m / speed (the last or first
+    stretch of horizontal travel, while within the separation of the zone).  Pick: before
+    = locate_s + vertical + approach (the end of GP), after = vertical + approach (the
+    climb out at the start of GW); place: before = vertical + approach (the end of GW),
+    after = vertical + approach (the climb out after PD).  The parts inside the brick's
+    own GP/GW are capped at that action's duration (a short hop cannot spend longer in
+    the zone than it lasts).  Rounded to ms, like the durations."""
+    a = mission.agent(agent_id)
+    d = action_durations(mission, brick, agent_id)
+    vertical = a.cruise_altitude / a.vz_max if a.type == "uav" else 0.0
+    approach = mission.min_separation_m / a.speed
+    edge = vertical + approach
+    return tuple(round(x, 3) for x in (min(mission.timing.locate_s + edge, d[0]),
+                                       min(edge, d[2]), min(edge, d[2]), edge))
 
 
 def action_durations(mission: Mission, brick: Brick, agent_id: str) -> tuple[float, ...]:
@@ -67,7 +94,8 @@ def able_agents(mission: Mission, brick: Brick) -> list[str]:
 
 
 def _alternative(mission: Mission, brick: Brick, agent_id: str, parent: str, end: int | None,
-                 share: int, tasks: dict, methods: dict) -> str:
+                 share: int, tasks: dict, methods: dict, zones: ZoneModel | None = None,
+                 links: list | None = None) -> str:
     a = mission.agent(agent_id)
     bt = mission.bricks[brick.colour]
     label = alternative_label(brick.id, agent_id, end)
@@ -78,12 +106,23 @@ def _alternative(mission: Mission, brick: Brick, agent_id: str, parent: str, end
         methods[m] = Method(m, agent_id, label,
                             Outcome(point(quality), point(d), point(d * a.cost_per_s * bt.cost_factor)))
         labels.append(m)
+        if zones is not None and action in ("PU", "PD"):
+            hold = hold_offsets(mission, brick, agent_id)
+            before, after = hold[:2] if action == "PU" else hold[2:]
+            for z in zones.held(brick.id, action):
+                links.append(ResourceLink("uses", f"hold:{m}>{z}", m, zone_resource(z), 1.0,
+                                          (agent_id,), before, after))
     tasks[label] = Task(label, "q_seq_sum_all", tuple(labels), (agent_id,), parent)
     return label
 
 
-def build_structure(mission: Mission) -> Structure:
-    """The TÆMS structure of a mission (deterministic: same mission, same structure)."""
+def build_structure(mission: Mission, model: str = "chain") -> Structure:
+    """The TÆMS structure of a mission under a model, "chain" (the paper's) or "zones"
+    (deterministic: same mission, same structure)."""
+    if model not in MODELS:
+        raise ValueError(f"unknown model '{model}' (expected one of: {', '.join(MODELS)})")
+    zones = build_zones(mission) if model == "zones" else None
+    zone_links: list[ResourceLink] = []
     bricks = wall_bricks(mission)
     tasks: dict[str, Task] = {}
     methods: dict[str, Method] = {}
@@ -95,13 +134,15 @@ def build_structure(mission: Mission) -> Structure:
         alternatives = []
         if bt.carriers == 1:
             for agent_id in agents:
-                alternatives.append(_alternative(mission, b, agent_id, top, None, 1, tasks, methods))
+                alternatives.append(_alternative(mission, b, agent_id, top, None, 1, tasks, methods,
+                                                 zones, zone_links))
         elif len(agents) >= bt.carriers:
             joint = f"{top}@x{bt.carriers}"
             ends = []
             for k in range(1, bt.carriers + 1):
                 end = f"{top}/e{k}"
-                subs = tuple(_alternative(mission, b, agent_id, end, k, bt.carriers, tasks, methods)
+                subs = tuple(_alternative(mission, b, agent_id, end, k, bt.carriers, tasks, methods,
+                                          zones, zone_links)
                              for agent_id in agents)
                 tasks[end] = Task(end, "q_max", subs, tuple(agents), joint)
                 ends.append(end)
@@ -126,8 +167,10 @@ def build_structure(mission: Mission) -> Structure:
         for s in b.supports:
             enable("support", (s, "PD"), (b.id, "PD"))
     for prev, nxt in zip(bricks, bricks[1:]):
-        enable("offset", (prev.id, "PU"), (nxt.id, "GP"))
-        if nxt.id in joint or prev.id in joint:
+        if zones is None:
+            enable("offset", (prev.id, "PU"), (nxt.id, "GP"))
+        if (nxt.id in joint or prev.id in joint) and not (
+                zones is not None and isolation_covered(zones, prev.id, nxt.id, joint)):
             enable("isolate", (prev.id, "PD"), (nxt.id, "GP"))
 
     resources: dict[str, Resource] = {}
@@ -143,7 +186,21 @@ def build_structure(mission: Mission) -> Structure:
                 links.append(ResourceLink("limits", f"full:{m.label}", r, m.label, 1.0, (a.id,)))
             elif m.label.startswith("PD-"):
                 links.append(ResourceLink("produces", f"free:{m.label}", m.label, r, 1.0, (a.id,)))
+    if zones is not None:
+        team = tuple(a.id for a in mission.agents)
+        for z in zones.zones:
+            r = zone_resource(z.id)
+            resources[r] = Resource(r, "non_consumable", 1.0, 0.0, 1.0, team)
+        links.extend(zone_links)
     return Structure(ROOT, tasks, methods, tuple(relations), resources, tuple(links))
+
+
+def isolation_covered(zones: ZoneModel, prev: str, nxt: str, joint: set[str]) -> bool:
+    """Do the zones already keep this pair of neighbours apart?  Yes when the joint
+    brick's place zones include the other brick's (both joint: either way round): the two
+    placements then share a zone and can never overlap in time."""
+    pairs = [(j, o) for j, o in ((prev, nxt), (nxt, prev)) if j in joint]
+    return any(set(zones.place[o]) <= set(zones.place[j]) for j, o in pairs)
 
 
 def _single_alternatives(tasks: dict[str, Task], label: str) -> list[str]:

@@ -4,6 +4,9 @@ Per brick a list of options (one agent, or a set of carriers for a joint brick) 
 four action durations, quality and cost read from the structure's methods; precedences
 between brick actions collapsed from its enables relations; each agent's carry-slot
 capacity from its resource.  Geometry (slots, piles) comes from the mission.
+Under the zone model each option also carries its zone holds, read from the `uses` links
+of its PU and PD methods: which zones, and for how long before the method starts and
+after it ends (a joint option: the longest of its carriers').
 """
 
 from __future__ import annotations
@@ -24,6 +27,17 @@ class ModelError(Exception):
 
 
 @dataclass(frozen=True)
+class ZoneHold:
+    """The brick holds `zones` from `before` s before `action` starts to `after` s after
+    it ends (action: PU for the pick zones, PD for the place zones)."""
+
+    action: str
+    zones: tuple[str, ...]
+    before: float
+    after: float
+
+
+@dataclass(frozen=True)
 class Option:
     agents: tuple[str, ...]                       # who carries the brick (joint: all carriers)
     durations: tuple[float, float, float, float]  # GP, PU, GW, PD; joint: longest per action
@@ -31,6 +45,7 @@ class Option:
     cost: float
     agent_durations: tuple[tuple[float, float, float, float], ...] = ()  # each carrier's own
     agent_costs: tuple[float, ...] = ()                                 # each carrier's own
+    holds: tuple[ZoneHold, ...] = ()                                    # zone model only
 
     @property
     def duration(self) -> float:
@@ -75,6 +90,11 @@ class Problem:
     precedences: tuple[Precedence, ...]
     carry_capacity: dict[str, int]
     criteria: Criteria
+    zones: tuple[str, ...] = ()           # conflict zone ids (empty: the chain model)
+
+    @property
+    def model(self) -> str:
+        return "zones" if self.zones else "chain"
 
     @property
     def q_max(self) -> float:
@@ -129,8 +149,22 @@ def _walk_alternative(structure: Structure, label: str) -> tuple[str, tuple[floa
             sum(m.outcome.q for m in methods), sum(m.outcome.c for m in methods))
 
 
+def _holds(uses: dict[str, list], methods: list[list[str]]) -> tuple[ZoneHold, ...]:
+    """Zone holds of one option from the `uses` links of its carriers' methods (one list of
+    four method labels per carrier)."""
+    out = []
+    for k, action in ((1, "PU"), (3, "PD")):
+        links = [link for labels in methods for link in uses.get(labels[k], ())]
+        if links:
+            out.append(ZoneHold(action, tuple(sorted({x.to.removeprefix("zone:") for x in links})),
+                                max(x.before for x in links), max(x.after for x in links)))
+    return tuple(out)
+
+
 def _options(structure: Structure, top: str,
-             action_of: dict[str, tuple[str, str]], brick_id: str) -> list[Option]:
+             action_of: dict[str, tuple[str, str]], brick_id: str,
+             uses: dict[str, list] | None = None) -> list[Option]:
+    uses = uses or {}
     options: list[Option] = []
     for alt in structure.tasks[top].subtasks:
         task = structure.tasks[alt]
@@ -138,7 +172,8 @@ def _options(structure: Structure, top: str,
             agent, durations, q, c = _walk_alternative(structure, alt)
             for action, m in zip(ACTIONS, task.subtasks):
                 action_of[m] = (brick_id, action)
-            options.append(Option((agent,), durations, q, c, (durations,), (c,)))
+            options.append(Option((agent,), durations, q, c, (durations,), (c,),
+                                  _holds(uses, [list(task.subtasks)])))
             continue
         # complex redundancy: one carrier per end, every combination of distinct agents
         per_end: list[dict[str, tuple]] = []
@@ -146,7 +181,7 @@ def _options(structure: Structure, top: str,
             found = {}
             for sub in structure.tasks[end].subtasks:
                 agent, durations, q, c = _walk_alternative(structure, sub)
-                found[agent] = (durations, q, c)
+                found[agent] = (durations, q, c, list(structure.tasks[sub].subtasks))
                 for action, m in zip(ACTIONS, structure.tasks[sub].subtasks):
                     action_of[m] = (brick_id, action)
             per_end.append(found)
@@ -156,13 +191,26 @@ def _options(structure: Structure, top: str,
             durations = tuple(max(r[0][i] for r in rows) for i in range(len(ACTIONS)))
             options.append(Option(group, durations, sum(r[1] for r in rows),
                                   sum(r[2] for r in rows), tuple(r[0] for r in rows),
-                                  tuple(r[2] for r in rows)))
+                                  tuple(r[2] for r in rows), _holds(uses, [r[3] for r in rows])))
     return options
 
 
-def derive_problem(mission: Mission, structure: Structure | None = None) -> Problem:
-    """The flat problem of a mission, read from its TÆMS structure."""
-    structure = structure or domain.build_structure(mission)
+def derive_problem(mission: Mission, structure: Structure | None = None,
+                   model: str = "chain") -> Problem:
+    """The flat problem of a mission, read from its TÆMS structure (built under `model`,
+    "chain" or "zones", when not given)."""
+    structure = structure or domain.build_structure(mission, model)
+    uses: dict[str, list] = {}
+    zones: set[str] = set()
+    for link in structure.resource_links:
+        if link.kind != "uses":
+            continue
+        res = structure.resources.get(link.to)
+        if res is None or res.kind != "non_consumable" or not link.to.startswith("zone:"):
+            raise ModelError(f"resource link {link.label}: a method may only use a "
+                             "non-consumable zone resource 'zone:<id>'")
+        uses.setdefault(link.frm, []).append(link)
+        zones.add(link.to.removeprefix("zone:"))
     geometry = {b.id: b for b in wall_bricks(mission)}
     action_of: dict[str, tuple[str, str]] = {}
     bricks = []
@@ -170,7 +218,7 @@ def derive_problem(mission: Mission, structure: Structure | None = None) -> Prob
         brick_id = top.removeprefix("TB-")
         if brick_id not in geometry:
             raise ModelError(f"{top}: no brick {brick_id} in mission {mission.name}")
-        options = _options(structure, top, action_of, brick_id)
+        options = _options(structure, top, action_of, brick_id, uses)
         if not options:
             raise ModelError(f"brick {brick_id} has no option: no agent of the team can place it")
         bricks.append(FlatBrick(brick_id, geometry[brick_id].colour, order, tuple(options),
@@ -196,4 +244,4 @@ def derive_problem(mission: Mission, structure: Structure | None = None) -> Prob
         capacity[a.id] = int(round(res.state - res.depleted_at)) if res else len(bricks)
     return Problem(mission.name, mission.sha256,
                    tuple(AgentInfo(a.id, a.type) for a in mission.agents), tuple(bricks),
-                   tuple(precedences), capacity, mission.criteria)
+                   tuple(precedences), capacity, mission.criteria, tuple(sorted(zones)))

@@ -32,7 +32,8 @@ from planner.gpgp.messages import (Assessment, Commitment, Commitments, Decision
                                    Message, Move, Proposal, Ready, ScheduledTask, Schedules,
                                    TradeProposals)
 from planner.gpgp.params import GpgpParams
-from planner.gpgp.scheduler import LocalSchedule, local_tasks, needed_by_others, schedule
+from planner.gpgp.scheduler import (LocalSchedule, local_tasks, needed_by_others, schedule,
+                                    schedule_zoned, zone_commitments)
 from planner.gpgp.transport import Transport
 from planner.gpgp.view import AgentView, shared_problem
 from planner.problem import AgentInfo, Problem
@@ -81,6 +82,7 @@ class PlanningAgent:
         self.final: tuple[ScheduledTask, ...] | None = None
         self._s_cache: dict[tuple, list[int]] = {}
         self.market_s: list[int] | None = None     # S after complex redundancy (mortar)
+        self.order: list[int] | None = None        # zone model: the brick priority order
         transport.register(self.id, self.handle)
 
     # ------------------------------------------------------------------ plumbing
@@ -315,6 +317,10 @@ class PlanningAgent:
     def _start_commitments(self) -> None:
         self.tasks = local_tasks(self.shared, self.choice, self.id)
         self.needed = needed_by_others(self.shared, self.choice, self.id)
+        if self.ev.zoned:
+            self.needed = sorted(set(self.needed) | set(zone_commitments(self.shared, self.choice,
+                                                                         self.id)),
+                                 key=lambda k: (self.index[k[0]], k[1]))
         self.known: dict[tuple[str, int], float] = {}
         self.partner_ready: dict[str, float] = {}
         self.sent_ends: dict[tuple[str, int], float] = {}
@@ -337,7 +343,11 @@ class PlanningAgent:
                 f"(max_rounds={self.params.max_rounds}); schedules still violate commitments "
                 "of other agents — raise max_rounds")
         self.stats["commit_rounds"] = self.commit_round
-        self.local: LocalSchedule = schedule(self.tasks, self.known, self.partner_ready)
+        if self.ev.zoned:
+            self.local: LocalSchedule = schedule_zoned(self.ev, self.choice, self.order, self.id,
+                                                       self.known, self.partner_ready)
+        else:
+            self.local = schedule(self.tasks, self.known, self.partner_ready)
         ends = {k: self.local.end(k) for k in self.needed}
         ready = dict(self.local.ready)
         new_ends = tuple(Commitment(b, ACTIONS[a], e) for (b, a), e in ends.items()
@@ -354,11 +364,15 @@ class PlanningAgent:
             changed = changed or m.changed
             if m.sender == self.id:
                 continue
+            # chain: times only grow over the rounds, keep the latest bound; zones: a
+            # brick can move earlier once a stale booking ahead of it is gone, keep the
+            # latest value (the order is acyclic, so the values settle brick by brick)
+            keep = (lambda old, new: new) if self.ev.zoned else max
             for c in m.ends:
                 key = (c.brick, ACTION_INDEX[c.action])
-                self.known[key] = max(self.known.get(key, 0.0), c.end)
+                self.known[key] = keep(self.known.get(key, 0.0), c.end)
             for r in m.ready:
-                self.partner_ready[r.brick] = max(self.partner_ready.get(r.brick, 0.0), r.time)
+                self.partner_ready[r.brick] = keep(self.partner_ready.get(r.brick, 0.0), r.time)
         if changed:
             self._commit_round()
             return

@@ -28,8 +28,9 @@ class Search:
     """Incremental timing of one current allocation and of changes to it."""
 
     def __init__(self, evaluator: Evaluator, choice: Sequence[int], tie_weight: float = 0.0,
-                 balance_weight: float = 0.0):
+                 balance_weight: float = 0.0, order: Sequence[int] | None = None):
         self.ev = evaluator
+        self.order = list(order) if order is not None else None
         self.n = len(choice)
         d_ref = max(evaluator.problem.d_ref, 1e-9)
         self.tie = tie_weight / (evaluator.n_agents * d_ref)
@@ -46,9 +47,14 @@ class Search:
         self.load(choice)
 
     # ---------------------------------------------------------------- full state
-    def load(self, choice: Sequence[int]) -> None:
+    def load(self, choice: Sequence[int], order: Sequence[int] | None = None) -> None:
         self.choice = list(choice)
+        if order is not None:
+            self.order = list(order)
         ev = self.ev
+        if ev.zoned:
+            self._load_zoned()
+            return
         free = [0.0] * ev.n_agents
         self.free_before: list[tuple[float, ...]] = []
         self.ends: list[tuple[float, float, float, float]] = []
@@ -75,6 +81,30 @@ class Search:
         self.load_sq = sum(b * b for b in self.busy)
         self.current = self._scored(self.q, mk, self.c, sum(free), self.load_sq)
 
+    def _load_zoned(self) -> None:
+        """Zone model: a change anywhere can move any brick (calendars), so every timing
+        is a full serial schedule generation in the priority order."""
+        ev = self.ev
+        self.ends, free = ev.run(self.choice, self.order)
+        self.free_after = tuple(free)
+        self.q = sum(ev.option_quality[k][o] for k, o in enumerate(self.choice))
+        self.c = sum(ev.option_cost[k][o] for k, o in enumerate(self.choice))
+        self.makespan = max((e[3] for e in self.ends), default=0.0)
+        self.busy = [0.0] * ev.n_agents
+        for k, o in enumerate(self.choice):
+            for a in ev.option_agents[k][o]:
+                self.busy[a] += self.length[k][o]
+        self.load_sq = sum(b * b for b in self.busy)
+        self.current = self._scored(self.q, self.makespan, self.c, sum(free), self.load_sq)
+
+    def try_order(self, order: Sequence[int]) -> Scored:
+        """F and key of the current allocation under another priority order (zone model)."""
+        self.evaluations += 1
+        ends, free = self.ev.run(self.choice, order)
+        self.steps += self.n
+        return self._scored(self.q, max((e[3] for e in ends), default=0.0), self.c, sum(free),
+                            self.load_sq)
+
     def _scored(self, q: float, mk: float, c: float, free_sum: float, load_sq: float) -> Scored:
         ev = self.ev
         F = ev.constant + ev.wq * q - ev.wd * mk - ev.wc * c
@@ -100,6 +130,17 @@ class Search:
         """F and key of the current allocation with `changes` (brick index -> option)."""
         self.evaluations += 1
         ev = self.ev
+        if ev.zoned:
+            choice = list(self.choice)
+            q, c = self.q, self.c
+            for k, o in changes.items():
+                q += ev.option_quality[k][o] - ev.option_quality[k][choice[k]]
+                c += ev.option_cost[k][o] - ev.option_cost[k][choice[k]]
+                choice[k] = o
+            ends, free = ev.run(choice, self.order)
+            self.steps += self.n
+            return self._scored(q, max((e[3] for e in ends), default=0.0), c, sum(free),
+                                self._load_sq(changes))
         k0 = min(changes)
         last = max(changes)
         free = list(self.free_before[k0])
@@ -156,17 +197,16 @@ def eft_market(ev: Evaluator, allowed: Allowed | None = None,
     ends: list = []
     choice: list[int] = []
     finish: list[dict[int, float]] = []
-    s = Search.__new__(Search)
-    s.ev = ev
+    cal = ev.new_calendars()
     for k in range(len(ev.option_agents)):
         per = {}
         for o in allowed[k]:
             f = list(free)
-            per[o] = s.ev.advance(k, o, f, ends)[3]
+            per[o] = ev.advance(k, o, f, ends, cal, commit=False)[3]
         best = min(allowed[k], key=lambda o: (per[o], o))
         choice.append(best)
         finish.append(per)
-        ends.append(s.ev.advance(k, best, free, ends))
+        ends.append(ev.advance(k, best, free, ends, cal))
     return choice, finish
 
 
@@ -181,13 +221,12 @@ def auction(ev: Evaluator, tie_weight: float = 0.0, improve_passes: int = 1,
     ends: list = []
     choice: list[int] = []
     mk = 0.0
-    s = Search.__new__(Search)
-    s.ev = ev
+    cal = ev.new_calendars()
     for k in range(len(ev.option_agents)):
         best = None
         for o in allowed[k]:
             f = list(free)
-            e = s.ev.advance(k, o, f, ends)
+            e = ev.advance(k, o, f, ends, cal, commit=False)
             bid = ev.wq * ev.option_quality[k][o] - ev.wc * ev.option_cost[k][o] \
                 - ev.wd * (max(mk, e[3]) - mk)
             rank = (-bid, e[3], o)
@@ -195,7 +234,7 @@ def auction(ev: Evaluator, tie_weight: float = 0.0, improve_passes: int = 1,
                 best = (rank, o)
         o = best[1]
         choice.append(o)
-        e = s.ev.advance(k, o, free, ends)
+        e = ev.advance(k, o, free, ends, cal)
         ends.append(e)
         mk = max(mk, e[3])
     search = Search(ev, choice, tie_weight, balance_weight)

@@ -15,6 +15,17 @@ from typing import Any, ClassVar
 
 # ---------------------------------------------------------------- records inside messages
 @dataclass(frozen=True)
+class Hold:
+    """A zone hold of an option: `zones` from `before` s before `action` starts to `after`
+    s after it ends."""
+
+    action: str
+    zones: tuple[str, ...]
+    before: float
+    after: float
+
+
+@dataclass(frozen=True)
 class OptionAssessment:
     """One way of doing a task as its carrier(s) assess it: Q, D (per action), C."""
 
@@ -24,6 +35,7 @@ class OptionAssessment:
     cost: float
     agent_durations: tuple[tuple[float, ...], ...] = ()
     agent_costs: tuple[float, ...] = ()
+    holds: tuple[Hold, ...] = ()              # zone model: the option's zone holds
 
 
 @dataclass(frozen=True)

@@ -7,6 +7,8 @@ brick is placed; an action starts once every enabling action has ended — its o
 another agent's as that agent committed; a joint brick starts when every carrier is
 ready (the common start is the latest carrier's ready time) and then runs in lockstep.
 All of it is a pure function of the agent's tasks and what it has been told.
+Under the zone model there is no chain: `schedule_zoned` times the bricks in the team's
+priority order against zone calendars (see `planner.timing`).
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ from typing import Mapping, Sequence
 
 from planner.domain import ACTIONS
 from planner.problem import Problem
-from planner.timing import ACTION_INDEX
+from planner.timing import ACTION_INDEX, Evaluator
 
 Key = tuple[str, int]      # (brick id, action index)
 
@@ -98,3 +100,63 @@ def needed_by_others(shared: Problem, choice: Sequence[int], me: str) -> list[Ke
             out.add((p.frm[0], ACTION_INDEX[p.frm[1]]))
     order = {b.id: b.order for b in shared.bricks}
     return sorted(out, key=lambda k: (order[k[0]], k[0], k[1]))
+
+
+def schedule_zoned(ev: Evaluator, choice: Sequence[int], order: Sequence[int] | None, me: str,
+                   known: Mapping[Key, float], partner_ready: Mapping[str, float]
+                   ) -> LocalSchedule:
+    """The zone model's local schedule: my bricks in the team's priority order, each at its
+    earliest start given my carry slot, the partners' ready times, the enables and the
+    zone calendars — booked with every brick earlier in the order, mine as I time them,
+    the others' from their committed PU and PD ends (a brick not yet committed is not
+    booked).  The same serial schedule generation as the Evaluator, so once the
+    commitments are settled every agent has exactly the Evaluator's schedule."""
+    problem = ev.problem
+    agent_index = {a.id: n for n, a in enumerate(problem.agents)}
+    mine_i = agent_index[me]
+    cal = ev.new_calendars()
+    free = [0.0] * ev.n_agents
+    my_free = 0.0
+    ends: list = [None] * len(problem.bricks)
+    starts_out: dict[str, tuple[float, float, float, float]] = {}
+    ends_out: dict[str, tuple[float, float, float, float]] = {}
+    ready: dict[str, float] = {}
+    for k in (range(len(problem.bricks)) if order is None else order):
+        b = problem.bricks[k]
+        o = choice[k]
+        agents = ev.option_agents[k][o]
+        d = ev.option_durations[k][o]
+        if mine_i in agents:
+            for i, _ai, _delay in (x for lst in ev.preds[k] for x in lst):
+                if ends[i] is None:
+                    bid = problem.bricks[i].id
+                    ends[i] = tuple(known.get((bid, a), 0.0) for a in range(4))
+            for a in agents:
+                free[a] = my_free if a == mine_i else partner_ready.get(b.id, 0.0)
+            if len(agents) > 1:
+                ready[b.id] = my_free
+            e = ev.advance(k, o, free, ends, cal)
+            ends[k] = e
+            my_free = e[3]
+            ends_out[b.id] = e
+            starts_out[b.id] = tuple(e[a] - d[a] for a in range(4))
+            continue
+        pu_end, pd_end = known.get((b.id, 1)), known.get((b.id, 3))
+        ends[k] = tuple(known.get((b.id, a), 0.0) for a in range(4))
+        pz, pb, ps, qz, qb, qs = ev.option_holds[k][o]
+        if pz and pu_end is not None:
+            s = pu_end - d[1]
+            cal.book(pz, s - pb, s + ps)
+        if qz and pd_end is not None:
+            s = pd_end - d[3]
+            cal.book(qz, s - qb, s + qs)
+    return LocalSchedule(starts_out, ends_out, ready)
+
+
+def zone_commitments(shared: Problem, choice: Sequence[int], me: str) -> list[Key]:
+    """Zone model: the PU and PD ends of every brick I carry (others book its holds)."""
+    out = []
+    for k, b in enumerate(shared.bricks):
+        if me in b.options[choice[k]].agents:
+            out += [(b.id, 1), (b.id, 3)]
+    return out

@@ -49,7 +49,8 @@ def solve(problem: Problem, options: SolveOptions) -> SolveResult:
         raise SolverError("gpgp: the agents fell silent before finishing: " + "; ".join(
             f"{a.id} in phase {a.phase} waits for {a.waiting_for()}" for a in stuck))
     schedule, choice = _assemble(problem, agents)
-    _verify(problem, evaluator, schedule, choice)
+    order = _order(problem, agents)
+    _verify(problem, evaluator, schedule, choice, order)
     lead = agents[0]
     info = {
         "protocol": "discovery, assessments, complex and simple redundancy"
@@ -63,8 +64,10 @@ def solve(problem: Problem, options: SolveOptions) -> SolveResult:
         "trade_rounds": lead.stats["trade_rounds"],
         "trade_accepted": lead.stats["trade_accepted"],
         "trade_restarts": lead.stats["restarts"],
-        "objective": round(evaluator.score(choice), 12),
+        "objective": round(evaluator.score(choice, order), 12),
     }
+    if order is not None:
+        info["order_moves"] = lead.stats.get("order_accepted", 0)
     if params.as_dict() != GpgpParams().as_dict():
         info["params"] = {k: v for k, v in params.as_dict().items()
                           if v != getattr(GpgpParams(), k)}
@@ -98,8 +101,17 @@ def _assemble(problem: Problem, agents: list[PlanningAgent]):
     return schedule, choice
 
 
-def _verify(problem: Problem, evaluator: Evaluator, schedule, choice) -> None:
-    timeline = evaluator.timeline(choice)
+def _order(problem: Problem, agents: list[PlanningAgent]) -> list[int] | None:
+    """The agents' common priority order (zone model; they must agree on it)."""
+    orders = {tuple(a.order) if a.order is not None else None for a in agents}
+    if len(orders) != 1:
+        raise SolverError("gpgp: internal error: the agents disagree on the brick order")
+    order = orders.pop()
+    return list(order) if order is not None else None
+
+
+def _verify(problem: Problem, evaluator: Evaluator, schedule, choice, order=None) -> None:
+    timeline = evaluator.timeline(choice, order)
     for k, b in enumerate(problem.bricks):
         for a, (x, y) in enumerate(zip(schedule[b.id].starts, timeline.starts[k])):
             if abs(x - y) > 1e-3 + TIME_TOL:

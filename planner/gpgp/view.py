@@ -13,8 +13,8 @@ from dataclasses import dataclass
 from typing import Iterable
 
 from planner.mission import Criteria
-from planner.problem import AgentInfo, FlatBrick, Option, Precedence, Problem
-from planner.gpgp.messages import OptionAssessment, Relation, TaskAssessment
+from planner.problem import AgentInfo, FlatBrick, Option, Precedence, Problem, ZoneHold
+from planner.gpgp.messages import Hold, OptionAssessment, Relation, TaskAssessment
 
 
 @dataclass(frozen=True)
@@ -29,7 +29,9 @@ class AgentView:
 
 def _assess(o: Option) -> OptionAssessment:
     return OptionAssessment(tuple(o.agents), tuple(o.durations), o.quality, o.cost,
-                            tuple(tuple(d) for d in o.agent_durations), tuple(o.agent_costs))
+                            tuple(tuple(d) for d in o.agent_durations), tuple(o.agent_costs),
+                            tuple(Hold(h.action, tuple(h.zones), h.before, h.after)
+                                  for h in o.holds))
 
 
 def subjective_view(problem: Problem, agent: str) -> AgentView:
@@ -61,7 +63,9 @@ def shared_problem(name: str, agents: Iterable[AgentInfo], capacity: dict[str, i
     for bid in sorted(info, key=lambda b: (info[b].order, b)):
         t = info[bid]
         opts = tuple(Option(o.agents, tuple(o.durations), o.quality, o.cost,
-                            tuple(o.agent_durations), tuple(o.agent_costs))
+                            tuple(o.agent_durations), tuple(o.agent_costs),
+                            tuple(ZoneHold(h.action, tuple(h.zones), h.before, h.after)
+                                  for h in o.holds))
                      for _k, o in sorted(options[bid].items()))
         bricks.append(FlatBrick(bid, t.colour, t.order, opts, None))
     order = {b.id: b.order for b in bricks}
@@ -73,5 +77,7 @@ def shared_problem(name: str, agents: Iterable[AgentInfo], capacity: dict[str, i
                                                                   r.frm_brick, r.frm_action,
                                                                   r.delay, r.kind))
                         if r.frm_brick in order and r.to_brick in order)
+    zones = tuple(sorted({z for b in bricks for o in b.options for h in o.holds
+                          for z in h.zones}))
     return Problem(name, "", tuple(sorted(agents, key=lambda a: a.id)), tuple(bricks),
-                   precedences, dict(capacity), criteria)
+                   precedences, dict(capacity), criteria, zones)

@@ -12,7 +12,7 @@ QAFS = ("q_sum_all", "q_max", "q_seq_sum_all", "q_sum", "q_min", "q_seq_sum")
 SEQUENTIAL_QAFS = ("q_seq_sum_all", "q_seq_sum")
 RELATION_KINDS = ("enables", "disables", "facilitates", "hinders")
 RESOURCE_KINDS = ("consumable", "non_consumable")
-RESOURCE_LINK_KINDS = ("consumes", "produces", "limits")
+RESOURCE_LINK_KINDS = ("consumes", "produces", "limits", "uses")
 
 Distribution = tuple[tuple[float, float], ...]  # (value, probability) pairs
 
@@ -97,7 +97,9 @@ class Resource:
 
 @dataclass(frozen=True)
 class ResourceLink:
-    """consumes/produces: a method changes a resource; limits: a resource limits methods."""
+    """consumes/produces: a method changes a resource; limits: a resource limits methods;
+    uses: a method holds `amount` of a non-consumable resource from `before` s before it
+    starts until `after` s after it ends (a conflict zone: one holder at a time)."""
 
     kind: str
     label: str
@@ -105,6 +107,8 @@ class ResourceLink:
     to: str
     amount: float = 1.0
     agents: tuple[str, ...] = ()
+    before: float = 0.0
+    after: float = 0.0
 
 
 @dataclass(frozen=True)

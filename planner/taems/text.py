@@ -79,6 +79,8 @@ def dumps(structure: Structure) -> str:
         parts = _common(k.label, k.agents) + [_field("from", _label(k.frm)),
                                                _field("to", _label(k.to)),
                                                _field(kind, _num(k.amount))]
+        if kind == "uses" or k.before or k.after:
+            parts += [_field("hold_before", _num(k.before)), _field("hold_after", _num(k.after))]
         lines.append(_element(f"spec_{kind}", parts))
     return "\n".join(lines) + "\n"
 
@@ -365,7 +367,8 @@ class _Builder:
                                     f"{', '.join(given)}")
             amount = f.number(given[0]) if given else 1.0
             link = ResourceLink(kind, f.label, f.one("from"), f.one("to"), amount,
-                                f.atoms("agent", ()))
+                                f.atoms("agent", ()), f.number("hold_before", 0.0),
+                                f.number("hold_after", 0.0))
             self.claim(f.label, f.line, relation=True)
             self.links.append((link, f.line))
         else:

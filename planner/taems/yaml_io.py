@@ -5,7 +5,7 @@
     methods:        {label: {agent, supertask, quality, duration, cost}}  # [[value, prob], ...]
     relations:      [{kind, label, from, to, delay, agents, quality_power, duration_power}]
     resources:      {label: {kind, state, depleted_at, overloaded_at, agents}}
-    resource_links: [{kind, label, from, to, amount, agents}]
+    resource_links: [{kind, label, from, to, amount, agents, hold_before, hold_after}]
 
 Every field is written, so `loads(dumps(s)) == s`; reading reports every problem with its
 path (`tasks.TB-B1.1.qaf`) in one `InputError`.
@@ -44,7 +44,9 @@ def dumps(structure: Structure) -> str:
                                 "overloaded_at": float(r.overloaded_at), "agents": list(r.agents)}
                       for r in s.resources.values()},
         "resource_links": [{"kind": k.kind, "label": k.label, "from": k.frm, "to": k.to,
-                            "amount": float(k.amount), "agents": list(k.agents)}
+                            "amount": float(k.amount), "agents": list(k.agents),
+                            **({"hold_before": float(k.before), "hold_after": float(k.after)}
+                               if k.kind == "uses" or k.before or k.after else {})}
                            for k in s.resource_links],
     }
     return yaml.safe_dump(data, sort_keys=False, default_flow_style=None, allow_unicode=True,
@@ -172,6 +174,7 @@ def _link(r: Reader) -> ResourceLink:
     link = ResourceLink(r.string("kind", required=True, choices=RESOURCE_LINK_KINDS),
                         r.string("label", required=True), r.string("from", required=True),
                         r.string("to", required=True), r.number("amount", 1.0),
-                        _strings(r, "agents"))
+                        _strings(r, "agents"), r.number("hold_before", 0.0),
+                        r.number("hold_after", 0.0))
     r.finish()
     return link
