@@ -6,7 +6,9 @@ every brick placed exactly once by an allowed option; the four actions of each b
 order with the model's durations; the carry slot (an agent never holds two bricks); every
 enables relation; joint actions simultaneous on all partners; `after` lists that exist,
 are respected and cover every model dependency; targets at the pile and the slot; the
-metrics recomputed.
+metrics recomputed.  Under the zone model (the plan's `solver.model`; absent: the chain)
+also: each action names the zones the model says it holds, and no two bricks' zone holds
+overlap in time in any zone (the carriers of a joint brick share one hold).
 """
 
 from __future__ import annotations
@@ -14,7 +16,7 @@ from __future__ import annotations
 import math
 from collections import defaultdict
 
-from planner.domain import ACTIONS
+from planner.domain import ACTIONS, MODELS
 from planner.mission import Mission
 from planner.plan import Action, Plan
 from planner.problem import Problem, derive_problem
@@ -36,7 +38,11 @@ def check_plan(mission: Mission, plan: Plan) -> list[str]:
                                         c.get("delta"))
     except Exception as exc:  # noqa: BLE001 - reported as a violation
         out.append(f"criteria: {exc}")
-    problem = derive_problem(mission)
+    model = plan.solver.get("model", "chain")
+    if model not in MODELS:
+        out.append(f"solver.model: unknown model {model!r} (expected one of: {', '.join(MODELS)})")
+        return out
+    problem = derive_problem(mission, model=model)
     agents = {a.id for a in problem.agents}
     for aid, entry in plan.agents.items():
         if aid not in agents:
@@ -107,11 +113,48 @@ def check_plan(mission: Mission, plan: Plan) -> list[str]:
                     out.append(f"brick {b.id}: joint {x} is not simultaneous on "
                                f"{'+'.join(option.agents)}")
 
+    out.extend(_zones(problem, by_brick, chosen))
     out.extend(_carry_slot(actions))
     out.extend(_precedences(problem, by_brick, chosen, index))
     out.extend(_after(actions, index))
     out.extend(_targets(mission, problem, by_brick, chosen))
     out.extend(_metrics(problem, plan, by_brick, chosen))
+    return out
+
+
+def _zones(problem: Problem, by_brick, chosen) -> list[str]:
+    """Zone names on the actions, and no two bricks holding one zone at the same time."""
+    out = []
+    per_zone: dict[str, list[tuple[float, float, str]]] = defaultdict(list)
+    for b in problem.bricks:
+        if b.id not in chosen:
+            continue
+        option = b.options[chosen[b.id]]
+        held = {h.action: h for h in option.holds}
+        for agent in option.agents:
+            for a in by_brick[b.id][agent].values():
+                h = held.get("PU" if a.action in ("GP", "PU") else "PD")
+                want = tuple(h.zones) if h else ()
+                if tuple(sorted(a.zones)) != want:
+                    out.append(f"{a.id}: zones {list(a.zones)}, the model says {list(want)}")
+        for h in option.holds:
+            acts = [by_brick[b.id][g].get(h.action) for g in option.agents]
+            acts = [a for a in acts if a]
+            if not acts:
+                continue
+            lo = min(a.start_s for a in acts) - h.before
+            hi = max(a.end_s for a in acts) + h.after
+            for z in h.zones:
+                per_zone[z].append((lo, hi, b.id))
+    for z in sorted(per_zone):
+        items = sorted(per_zone[z])
+        for n, (lo1, hi1, b1) in enumerate(items):
+            for lo2, hi2, b2 in items[n + 1:]:
+                if lo2 >= hi1 - TIME_TOL:
+                    break
+                if b1 != b2:
+                    out.append(f"zone {z}: {b1} holds it {lo1:.3f}–{hi1:.3f} s and {b2} holds "
+                               f"it {lo2:.3f}–{hi2:.3f} s: the holds overlap")
     return out
 
 

@@ -48,6 +48,7 @@ class Action:
     partners: tuple[str, ...] = ()
     after: tuple[str, ...] = ()
     grip: int = 0                         # which grip point of the brick (joint bricks)
+    zones: tuple[str, ...] = ()           # conflict zones held (GP/PU: pick, GW/PD: place)
 
 
 @dataclass(frozen=True)
@@ -147,7 +148,9 @@ def build_plan(mission: Mission, problem: Problem, schedule: Schedule, solver: d
         bricks_out[b.id] = {"colour": b.colour, "agents": list(option.agents),
                             "pile_index": picks[b.id], "pick": [_r(v) for v in pick],
                             "slot": [_r(v) for v in geometry.centre], "yaw_deg": geometry.yaw_deg}
+        held = {h.action: tuple(h.zones) for h in option.holds}
         for k, action in enumerate(ACTIONS):
+            zones = held.get("PU" if action in ("GP", "PU") else "PD", ())
             after: set[str] = set()
             for agent in option.agents:
                 prev = previous[(agent, action, b.id)]
@@ -171,7 +174,7 @@ def build_plan(mission: Mission, problem: Problem, schedule: Schedule, solver: d
                     end_s=_r(s.starts[k] + option.durations[k]),
                     target=tuple(_r(v) for v in target), yaw_deg=_r(yaw),
                     partners=tuple(x for x in option.agents if x != agent),
-                    after=tuple(sorted(after)), grip=g))
+                    after=tuple(sorted(after)), grip=g, zones=zones))
     for agent in actions:
         actions[agent].sort(key=lambda a: (a.start_s, a.end_s, problem.brick(a.brick).order,
                                            ACTIONS.index(a.action)))
@@ -206,6 +209,9 @@ def _action_dict(a: Action) -> dict[str, Any]:
     d["target"] = list(a.target)
     d["partners"] = list(a.partners)
     d["after"] = list(a.after)
+    d["zones"] = list(a.zones)
+    if not a.zones:
+        del d["zones"]
     return d
 
 
@@ -225,7 +231,8 @@ def plan_from_dict(d: dict[str, Any], source: str = "plan") -> Plan:
                                    target=tuple(float(v) for v in x["target"]),
                                    yaw_deg=float(x.get("yaw_deg", 0.0)),
                                    partners=tuple(x.get("partners", ())),
-                                   after=tuple(x.get("after", ())), grip=int(x.get("grip", 0))))
+                                   after=tuple(x.get("after", ())), grip=int(x.get("grip", 0)),
+                                   zones=tuple(str(z) for z in x.get("zones", ()))))
             agents[aid] = {"type": a.get("type", ""), "actions": acts}
         m = d["metrics"]
         metrics = Metrics(**{k: float(m[k]) for k in Metrics.__dataclass_fields__})

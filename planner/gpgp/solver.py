@@ -19,6 +19,7 @@ from planner.solvers import SolveOptions, SolveResult, SolverError
 from planner.timing import Evaluator
 
 VARIANTS = ("mortar", "paper")
+SUPPORTS_ZONES = True              # the Evaluator and the local scheduler honour zone holds
 TIME_TOL = 1e-6
 
 

@@ -1,8 +1,9 @@
 """Solver engines over one flat problem, and the one way to run any of them.
 
-Each engine is a module with `solve(problem, options) -> SolveResult`; `plan_mission`
-derives the problem from the mission's TÆMS structure, times the solve and builds the
-plan file every consumer reads.  Engines: gpgp (decentralized agents), exact (CP-SAT),
+Each engine is a module with `solve(problem, options) -> SolveResult` and a flag
+`SUPPORTS_ZONES` (does it honour the zone model's holds); `plan_mission` derives the
+problem from the mission's TÆMS structure — the zone model for variant "mortar", the
+paper's chain for "paper" — times the solve and builds the plan file every consumer reads.  Engines: gpgp (decentralized agents), exact (CP-SAT),
 auction (iterated auction baseline).
 """
 
@@ -50,18 +51,33 @@ def engine(name: str):
     return importlib.import_module(ENGINES[name])
 
 
+def model_of(variant: str) -> str:
+    """The domain model a variant plans with: mortar → zones, paper → the paper's chain."""
+    return "chain" if variant == "paper" else "zones"
+
+
+def _supported(module, name: str, problem: Problem) -> None:
+    if problem.zones and not getattr(module, "SUPPORTS_ZONES", False):
+        raise SolverError(f"solver '{name}' does not support the zone model; use --variant paper "
+                          "(the chain model) or another solver")
+
+
 def solve(problem: Problem, name: str, options: SolveOptions = SolveOptions()) -> SolveResult:
-    return engine(name).solve(problem, options)
+    module = engine(name)
+    _supported(module, name, problem)
+    return module.solve(problem, options)
 
 
 def plan_mission(mission: Mission, name: str = "gpgp",
                  options: SolveOptions = SolveOptions(),
                  problem: Problem | None = None) -> tuple[Plan, SolveResult]:
     """Solve a mission with one engine and return the plan (and the raw result)."""
-    problem = problem or derive_problem(mission)
+    problem = problem or derive_problem(mission, model=model_of(options.variant))
     module = engine(name)             # imported before the clock starts: time the solve only
+    _supported(module, name, problem)
     started = time.perf_counter()
     result = module.solve(problem, options)
     elapsed = time.perf_counter() - started
-    solver = {"name": name, "variant": options.variant, "seed": options.seed, **result.info}
+    solver = {"name": name, "variant": options.variant, "seed": options.seed,
+              "model": problem.model, **result.info}
     return build_plan(mission, problem, result.schedule, solver, elapsed), result

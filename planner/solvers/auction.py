@@ -20,6 +20,14 @@ inconsistent exactly when that propagation comes back to raise the new brick its
 positive cycle: with positive durations every cycle through it is positive).  `STN` also
 has a full Bellman–Ford check for any network (negative weights, i.e. deadlines, too).
 
+Zones (the zone model): each zone is a sequence too, in allocation order — a newly
+allocated brick's hold comes after the hold of the zone's last holder: an edge from that
+holder's PU (PD) start to the new brick's PU (PD) start, weighted by the holder's action
+duration + its hold after + the new brick's hold before.  These edges take part in the
+insertion check like the agents' sequences (a position whose delay runs back through a
+zone into the new brick is inconsistent), and in the output GP is shifted to end when PU
+starts (the wait is spent at cruise altitude, outside the zone).
+
 Bids: variant "mortar" (default) bids the marginal loss of the objective F of the
 partial plan (quality and cost of the option, growth of the makespan, weighted by the
 criteria); variant "paper" bids the bidder's resulting schedule makespan, as TeSSI does.
@@ -36,6 +44,7 @@ from planner.problem import Problem
 from planner.solvers import SolveOptions, SolveResult, SolverError
 from planner.timing import ACTION_INDEX
 
+SUPPORTS_ZONES = True
 Node = tuple[str, int]          # (brick id, k): k = 0..3 start of GP/PU/GW/PD, 4 = end of PD
 END = len(ACTIONS)
 EPS = 1e-9
@@ -125,6 +134,10 @@ class Auction:
         self.wq = c.alpha / norm.q_max if norm.q_max > 0 else 0.0
         self.wd = c.beta / norm.d_ref if norm.d_ref > 0 else 0.0
         self.wc = c.gamma / norm.c_ref if norm.c_ref > 0 else 0.0
+        # zone model: per brick and option {1 or 3 (PU/PD): (zones, before, after)}
+        self.holds = [[{ACTION_INDEX[h.action]: (h.zones, h.before, h.after) for h in o.holds}
+                       for o in b.options] for b in p.bricks]
+        self.zone_last: dict[str, tuple[int, int]] = {}
 
     # -- timepoints -------------------------------------------------------------------
     def node(self, brick: int, k: int) -> Node:
@@ -138,6 +151,14 @@ class Auction:
         out = []
         for i, ka, kb, delay in self.preds[brick]:
             out.append((self.node(i, ka), kb, self.durations(i)[ka] + delay))
+        for k, (zones, before, _after) in self.holds[brick][self.option_of[brick]].items():
+            for z in zones:
+                last = self.zone_last.get(z)
+                if last is None or last[0] == brick:
+                    continue
+                p, kp = last
+                w = self.durations(p)[kp] + self.holds[p][self.option_of[p]][kp][2] + before
+                out.append((self.node(p, kp), k, w))
         return out
 
     def ancestors(self, sources: list[Node]) -> set[str]:
@@ -271,6 +292,9 @@ class Auction:
             seq.insert(pos, ins.brick)
         stn.t.update(ins.raised)
         self.makespan = ins.makespan
+        for k, (zones, _b, _a) in sorted(self.holds[ins.brick][ins.option].items()):
+            for z in zones:
+                self.zone_last[z] = (ins.brick, k)
 
 
 def _product(lists: list[list[int]]) -> list[tuple[int, ...]]:
@@ -325,8 +349,10 @@ def solve(problem: Problem, options: SolveOptions) -> SolveResult:
         raise SolverError("auction: internal error, the final network is inconsistent")
     schedule = {}
     for k, b in enumerate(problem.bricks):
-        schedule[b.id] = BrickSchedule(a.option_of[k],
-                                       tuple(round(times[(b.id, i)], 3) for i in range(END)))
+        starts = [times[(b.id, i)] for i in range(END)]
+        if problem.zones:       # GP ends when PU starts: wait outside the zone
+            starts[0] = starts[1] - b.options[a.option_of[k]].durations[0]
+        schedule[b.id] = BrickSchedule(a.option_of[k], tuple(round(x, 3) for x in starts))
     info = {"bids": "makespan (TeSSI)" if variant == "paper" else "marginal objective F",
             "rounds": rounds, "joint_bids": True, "makespan_s": round(a.makespan, 3)}
     return SolveResult(schedule, info)

@@ -22,7 +22,17 @@ two plans whose F differ by more than n/K ≤ n·10⁻⁹ are ordered exactly as
 plans closer than that are ties for every purpose of this project.  The bound reported is
 the CP-SAT bound converted back to F plus that n/(2K) so it stays a true upper bound.
 
-The plan returned is the chosen allocation re-timed by `planner.timing.Evaluator`
+Zone model: per brick a pick hold interval [s_PU − before, s_PU + d_PU + after] and a
+place hold around PD (before/after of the chosen option), and per zone an
+`add_no_overlap` over the holds of the bricks that use it (a joint brick has one hold).
+When a brick's pick and place zones share a zone, that zone gets one interval spanning
+both holds (a slight restriction: no other brick in that zone between them).  The chain
+is gone, so the order is CP-SAT's to choose and the problem is truly hard: expect
+FEASIBLE with a gap, not OPTIMAL, beyond a few dozen bricks.  The plan returned is the
+best of CP-SAT's own timing (GP moved to end when PU starts) and the Evaluator's serial
+schedule of CP-SAT's allocation in CP-SAT's order, and the warm start if that is better.
+
+Chain model: the plan returned is the chosen allocation re-timed by `planner.timing.Evaluator`
 (earliest starts), which never has a larger makespan than CP-SAT's timing of it, and its
 F is computed exactly by the Evaluator.  A warm-start hint comes from the auction baseline
 improved by a short one-brick local search.  On a time limit the best plan found is
@@ -45,6 +55,7 @@ from planner.problem import ModelError, Problem
 from planner.solvers import SolveOptions, SolveResult, SolverError
 from planner.timing import ACTION_INDEX, Evaluator
 
+SUPPORTS_ZONES = True
 DEFAULT_TIME_LIMIT_S = 30.0
 SCALE = 10 ** 9
 
@@ -87,7 +98,8 @@ def scaling(problem: Problem) -> Scaling:
 
 def horizon_ms(problem: Problem) -> int:
     """A makespan no optimal plan exceeds: every brick one after another, slowest option."""
-    total = sum(max(sum(ms(d) for d in o.durations) for o in b.options) for b in problem.bricks)
+    total = sum(max(sum(ms(d) for d in o.durations) + sum(ms(h.after) for h in o.holds)
+                    for o in b.options) for b in problem.bricks)
     return total + sum(ms(max(p.delay, 0.0)) for p in problem.precedences) + 1
 
 
@@ -140,6 +152,39 @@ def build_model(problem: Problem) -> Model:
         starts.append(s)
         dur_expr.append(durs)
     for agent, intervals in per_agent.items():
+        if len(intervals) > 1:
+            m.add_no_overlap(intervals)
+    per_zone: dict[str, list] = {z: [] for z in problem.zones}
+    for bi, b in enumerate(problem.bricks):
+        holds = {}
+        for k, action in ((1, "PU"), (3, "PD")):
+            hs = [next((h for h in o.holds if h.action == action), None) for o in b.options]
+            if not any(hs):
+                continue
+            lo = m.new_int_var(-h, h, f"hold[{b.id},{action}].lo")
+            hi = m.new_int_var(0, 2 * h, f"hold[{b.id},{action}].hi")
+            m.add(lo == starts[bi][k] - sum(ms(x.before) * xs[bi][oi]
+                                            for oi, x in enumerate(hs) if x))
+            m.add(hi == starts[bi][k] + dur_expr[bi][k]
+                  + sum(ms(x.after) * xs[bi][oi] for oi, x in enumerate(hs) if x))
+            zones = set().union(*(x.zones for x in hs if x))
+            holds[action] = (lo, hi, zones)
+        shared = (holds["PU"][2] & holds["PD"][2]) if len(holds) == 2 else set()
+        def interval(lo, hi, name):
+            size = m.new_int_var(0, 3 * h, f"{name}.size")
+            m.add(size == hi - lo)
+            return m.new_interval_var(lo, size, hi, name)
+
+        for action, (lo, hi, zones) in holds.items():
+            iv = interval(lo, hi, f"hold[{b.id},{action}]")
+            for z in sorted(zones - shared):
+                per_zone[z].append(iv)
+        if shared:
+            lo, hi = holds["PU"][0], holds["PD"][1]
+            iv = interval(lo, hi, f"hold[{b.id},both]")
+            for z in sorted(shared):
+                per_zone[z].append(iv)
+    for z, intervals in per_zone.items():
         if len(intervals) > 1:
             m.add_no_overlap(intervals)
     for p in problem.precedences:
@@ -232,11 +277,17 @@ def solve(problem: Problem, options: SolveOptions) -> SolveResult:
     wall = time.perf_counter() - started
     name = solver.status_name(status)
     sc = model.scaling
+    timed = None                      # zone model: a schedule other than the Evaluator's
     if status in (cp_model.OPTIMAL, cp_model.FEASIBLE):
         choice = [next(oi for oi, v in enumerate(x) if solver.boolean_value(v)) for x in model.x]
-        if hint is not None and evaluator.score(hint) > evaluator.score(choice):
-            choice = hint
         source = "cp-sat"
+        if problem.zones:
+            timed, f_cp, how = _best_zone_timing(problem, evaluator, model, solver, choice)
+            source = f"cp-sat ({how})"
+            if hint is not None and evaluator.score(hint) > f_cp:
+                choice, timed, source = hint, None, "heuristic hint (better than CP-SAT's)"
+        elif hint is not None and evaluator.score(hint) > evaluator.score(choice):
+            choice = hint
     elif status == cp_model.UNKNOWN and hint is not None:
         choice, source = hint, "heuristic hint (CP-SAT found no solution in time)"
     elif status == cp_model.INFEASIBLE:
@@ -249,7 +300,7 @@ def solve(problem: Problem, options: SolveOptions) -> SolveResult:
     else:
         raise SolverError(f"exact: CP-SAT returned {name} "
                           f"({solver.solution_info() or 'no solution'})")
-    f = evaluator.score(choice)
+    f = evaluator.score(choice) if timed is None else _score(problem, timed)
     proven = status == cp_model.OPTIMAL
     if proven:
         bound = f
@@ -283,4 +334,36 @@ def solve(problem: Problem, options: SolveOptions) -> SolveResult:
                f"plan from {source})")
         info["note"] = msg
         print(msg, file=sys.stderr)
-    return SolveResult(schedule_of(problem, evaluator, choice), info)
+    return SolveResult(timed or schedule_of(problem, evaluator, choice), info)
+
+
+def _score(problem: Problem, schedule: Schedule) -> float:
+    q = c = mk = 0.0
+    for b in problem.bricks:
+        s = schedule[b.id]
+        o = b.options[s.option]
+        q, c = q + o.quality, c + o.cost
+        mk = max(mk, s.starts[3] + o.durations[3])
+    return problem.score(q, mk, c)
+
+
+def _best_zone_timing(problem: Problem, evaluator: Evaluator, model: Model, solver,
+                      choice: list[int]) -> tuple[Schedule, float, str]:
+    """The better of CP-SAT's own timing and the Evaluator's serial schedule of the same
+    allocation in CP-SAT's order (by PD start, which respects every enables)."""
+    raw = {}
+    for k, b in enumerate(problem.bricks):
+        d = b.options[choice[k]].durations
+        st = [solver.value(v) / 1000.0 for v in model.starts[k]]
+        st[0] = st[1] - d[0]             # GP ends when PU starts: wait outside the zone
+        raw[b.id] = BrickSchedule(choice[k], tuple(round(x, 3) for x in st))
+    best = (_score(problem, raw), raw, "own timing")
+    order = sorted(range(len(problem.bricks)),
+                   key=lambda k: (solver.value(model.starts[k][3]), k))
+    t = evaluator.timeline(choice, order)
+    sgs = {b.id: BrickSchedule(choice[k], tuple(round(v, 3) for v in t.starts[k]))
+           for k, b in enumerate(problem.bricks)}
+    f = _score(problem, sgs)
+    if f > best[0] + 1e-12:
+        best = (f, sgs, "serial schedule in its order")
+    return best[1], best[0], best[2]
