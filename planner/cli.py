@@ -31,6 +31,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("mission", metavar="MISSION")
     p.add_argument("-o", "--output", required=True, metavar="FILE",
                    help="output file: .taems (classic text) or .yaml")
+    p.add_argument("--model", default="zones", choices=("zones", "chain"),
+                   help="zones (mortar: conflict zones as resources, default) or chain (the paper's)")
     p.set_defaults(handler=cmd_taems)
 
     p = sub.add_parser("plan", help="plan a mission into per-agent schedules (a plan file)",
@@ -149,7 +151,7 @@ def cmd_taems(args: argparse.Namespace) -> int:
     from planner.taems import text as taems_text, yaml_io
 
     mission = load_mission(args.mission)
-    structure = build_structure(mission)
+    structure = build_structure(mission, getattr(args, "model", "zones"))
     out = Path(args.output)
     if out.suffix in (".yaml", ".yml"):
         body = yaml_io.dumps(structure)

@@ -48,6 +48,10 @@ class Calendars:
 
     def earliest(self, zones: Sequence[int], t: float, before: float, span: float) -> float:
         """The least s ≥ t with [s − before, s + span] free in every zone."""
+        if len(zones) == 1:           # the common case: one zone, often nothing after t
+            ends = self.ends[zones[0]]
+            if not ends or ends[-1] <= t - before + EPS:
+                return t
         moved = True
         while moved:
             moved = False
@@ -66,6 +70,10 @@ class Calendars:
     def book(self, zones: Sequence[int], lo: float, hi: float) -> None:
         for z in zones:
             starts, ends = self.starts[z], self.ends[z]
+            if not ends or ends[-1] < lo:       # the common case: after everything booked
+                starts.append(lo)
+                ends.append(hi)
+                continue
             i = bisect_left(ends, lo)
             if i == len(ends) or starts[i] > hi:
                 starts.insert(i, lo)

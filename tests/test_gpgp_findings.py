@@ -1,4 +1,8 @@
-"""The paper's findings on its missions, reproduced by mortar-variant gpgp (section IV)."""
+"""The paper's findings on its missions, reproduced by mortar-variant gpgp (section IV).
+
+The findings are those of the paper's model, where every pickup waits for the previous
+one (the chain): mission 1's numbers are chosen for it.  Under the zone model the UGV
+works in parallel and earns its place, so these tests plan with the chain model."""
 
 from __future__ import annotations
 
@@ -9,6 +13,7 @@ import pytest
 from conftest import MISSIONS
 from planner.check import check_plan
 from planner.mission import load_mission
+from planner.problem import derive_problem
 from planner.solvers import SolveOptions, plan_mission
 
 S1, S2, S3 = (0.5, 0.35, 0.15), (0.35, 0.15, 0.5), (0.0, 0.0, 1.0)
@@ -23,7 +28,8 @@ def test_the_mission_file_states_the_three_settings():
 
 def carriers(mission, criteria, variant="mortar"):
     m = mission.with_criteria(*criteria)
-    plan, _ = plan_mission(m, "gpgp", SolveOptions(variant=variant))
+    plan, _ = plan_mission(m, "gpgp", SolveOptions(variant=variant),
+                           problem=derive_problem(m, model="chain"))
     assert check_plan(m, plan) == []
     return plan, {b: tuple(info["agents"]) for b, info in plan.bricks.items()}
 

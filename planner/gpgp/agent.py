@@ -81,6 +81,8 @@ class PlanningAgent:
                                       "restarts": 0, "commit_rounds": 0}
         self.final: tuple[ScheduledTask, ...] | None = None
         self._s_cache: dict[tuple, list[int]] = {}
+        self._s_order: dict[tuple, list[int]] = {}
+        self.market_order: list[int] | None = None
         self.market_s: list[int] | None = None     # S after complex redundancy (mortar)
         self.order: list[int] | None = None        # zone model: the brick priority order
         transport.register(self.id, self.handle)
@@ -186,8 +188,14 @@ class PlanningAgent:
         passes = self.params.market_improve_passes if passes is None else passes
         key = (passes, tuple(map(tuple, self.allowed)))
         if key not in self._s_cache:
-            self._s_cache[key] = market.auction(self.ev, self.params.tie_weight, passes,
-                                                self.allowed, self.params.balance_weight)
+            if self.ev.zoned:          # the zone model's S also sets the priority order
+                self._s_cache[key], self._s_order[key] = market.zone_market(
+                    self.ev, self.params.tie_weight, self.params.zone_market_passes,
+                    self.allowed, self.params.balance_weight)
+            else:
+                self._s_cache[key] = market.auction(self.ev, self.params.tie_weight, passes,
+                                                    self.allowed, self.params.balance_weight)
+        self.market_order = self._s_order.get(key)
         return self._s_cache[key]
 
     def _apply(self, messages: list[Message]) -> None:
@@ -237,8 +245,10 @@ class PlanningAgent:
     # ------------------------------------------------------------------ trade (mortar)
     def _start_trade(self) -> None:
         p = self.params
-        self.search = market.Search(self.ev, self.choice, p.tie_weight, p.balance_weight)
+        self.search = market.Search(self.ev, self.choice, p.tie_weight, p.balance_weight,
+                                    self.order)
         self.best_choice = list(self.choice)
+        self.best_order = self.order
         self.best_key = self.search.current.key
         self.trade_round = 0
         self.phase = "trade"
@@ -254,22 +264,33 @@ class PlanningAgent:
         if self.trade_round == 0 and self.id == self.team[0] and self.market_s:
             target = self.market_s
             changes = {k: o for k, o in enumerate(target) if o != s.choice[k]}
-            if changes:
+            order = self.market_order
+            if order is not None and order != (s.order or list(range(s.n))):
+                gain = s.try_plan(target, order).key - s.current.key
+                if gain > p.eps:
+                    proposals.append(self._proposal("market", changes, gain, order))
+            elif changes:
                 gain = s.try_change(changes).key - s.current.key
                 if gain > p.eps:
                     proposals.append(self._proposal("market", changes, gain))
         mine = [k for k in range(s.n) if self._lead(k)]
+        sample = None
+        if self.ev.zoned:           # a seeded sample of the candidates (the same every run)
+            sample = (p.trade_zone_sample, random.Random(f"{self.seed}:{self.id}:"
+                                                         f"{self.trade_round}:"
+                                                         f"{self.stats['restarts']}"))
         for gain, kind, changes in market.best_moves(s, mine, p.trade_swap_window,
-                                                     p.trade_proposals, p.eps):
+                                                     p.trade_proposals, p.eps, sample):
             proposals.append(self._proposal(kind, changes, gain))
         self._broadcast(TradeProposals(self.id, self.trade_round, tuple(proposals),
                                        s.steps))
 
-    def _proposal(self, kind: str, changes: dict[int, int], gain: float) -> Proposal:
+    def _proposal(self, kind: str, changes: dict[int, int], gain: float,
+                  order: list[int] | None = None) -> Proposal:
         bricks = self.shared.bricks
         moves = tuple(Move(bricks[k].id, tuple(bricks[k].options[o].agents))
                       for k, o in sorted(changes.items()))
-        return Proposal(kind, moves, gain)
+        return Proposal(kind, moves, gain, tuple(bricks[k].id for k in order or ()))
 
     def _changes(self, proposal: Proposal) -> dict[int, int]:
         out = {}
@@ -289,28 +310,41 @@ class PlanningAgent:
         accepted = 0
         for _gain, _sender, _n, pr in ranked:
             changes = self._changes(pr)
-            if s.try_change(changes).key > s.current.key + p.eps:
+            if pr.order:
+                order = [self.index[b] for b in pr.order]
+                self.ev.check_order(order)
+                choice = list(s.choice)
+                for k, o in changes.items():
+                    choice[k] = o
+                if s.try_plan(choice, order).key > s.current.key + p.eps:
+                    s.load(choice, order)
+                    accepted += 1
+            elif s.try_change(changes).key > s.current.key + p.eps:
                 s.apply(changes)
                 accepted += 1
         self.stats["trade_accepted"] += accepted
         if s.current.key > self.best_key + p.eps:
             self.best_key, self.best_choice = s.current.key, list(s.choice)
+            self.best_order = list(s.order) if s.order is not None else None
         work = sum(m.work for m in messages)
         self.stats["trade_work"] = work
         self.trade_round += 1
         out_of_budget = (self.trade_round >= p.trade_max_rounds
-                         or work >= p.trade_max_work)
+                         or work >= (p.trade_zone_max_work if self.ev.zoned
+                                     else p.trade_max_work))
         if accepted and not out_of_budget:
             self._propose()
             return
         if not accepted and self.stats["restarts"] < p.trade_restarts and not out_of_budget:
             self.stats["restarts"] += 1
             rng = random.Random(f"{self.seed}:{self.stats['restarts']}")
+            s.order = self.best_order
             s.load(self.best_choice)
             s.apply(market.perturb(s, rng, p.trade_perturb_size))
             self._propose()
             return
         self.choice = list(self.best_choice)
+        self.order = self.best_order
         self._start_commitments()
 
     # ------------------------------------------------------------------ commitments

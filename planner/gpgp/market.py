@@ -81,15 +81,34 @@ class Search:
         self.load_sq = sum(b * b for b in self.busy)
         self.current = self._scored(self.q, mk, self.c, sum(free), self.load_sq)
 
+    SNAPSHOT = 8                # zone model: keep the state every this many positions
+
     def _load_zoned(self) -> None:
-        """Zone model: a change anywhere can move any brick (calendars), so every timing
-        is a full serial schedule generation in the priority order."""
+        """Zone model: a change can move any brick after it in the priority order (the
+        calendars), none before it; the state (agents free, calendars, makespan so far) is
+        kept every SNAPSHOT positions so that a change re-times from there on."""
         ev = self.ev
-        self.ends, free = ev.run(self.choice, self.order)
+        order = list(range(self.n)) if self.order is None else self.order
+        self.position = [0] * self.n
+        for p, k in enumerate(order):
+            self.position[k] = p
+        free = [0.0] * ev.n_agents
+        cal = ev.new_calendars()
+        ends: list = [None] * self.n
+        self.snapshots = []
+        mk = 0.0
+        for p, k in enumerate(order):
+            if p % self.SNAPSHOT == 0:
+                self.snapshots.append((tuple(free), cal.copy(), mk))
+            e = ev.advance(k, self.choice[k], free, ends, cal)
+            ends[k] = e
+            if e[3] > mk:
+                mk = e[3]
+        self.ends = ends
         self.free_after = tuple(free)
         self.q = sum(ev.option_quality[k][o] for k, o in enumerate(self.choice))
         self.c = sum(ev.option_cost[k][o] for k, o in enumerate(self.choice))
-        self.makespan = max((e[3] for e in self.ends), default=0.0)
+        self.makespan = mk
         self.busy = [0.0] * ev.n_agents
         for k, o in enumerate(self.choice):
             for a in ev.option_agents[k][o]:
@@ -97,13 +116,41 @@ class Search:
         self.load_sq = sum(b * b for b in self.busy)
         self.current = self._scored(self.q, self.makespan, self.c, sum(free), self.load_sq)
 
-    def try_order(self, order: Sequence[int]) -> Scored:
-        """F and key of the current allocation under another priority order (zone model)."""
+    def _try_zoned(self, changes: dict[int, int]) -> Scored:
+        ev = self.ev
+        choice = self.choice
+        q, c = self.q, self.c
+        for k, o in changes.items():
+            q += ev.option_quality[k][o] - ev.option_quality[k][choice[k]]
+            c += ev.option_cost[k][o] - ev.option_cost[k][choice[k]]
+        p0 = min(self.position[k] for k in changes)
+        snap = p0 // self.SNAPSHOT
+        free_t, cal0, mk = self.snapshots[snap]
+        free = list(free_t)
+        cal = cal0.copy()
+        ends = list(self.ends)
+        order = range(self.n) if self.order is None else self.order
+        start = snap * self.SNAPSHOT
+        for p in range(start, self.n):
+            k = order[p]
+            e = ev.advance(k, changes.get(k, choice[k]), free, ends, cal)
+            ends[k] = e
+            if e[3] > mk:
+                mk = e[3]
+        self.steps += self.n - start
+        return self._scored(q, mk, c, sum(free), self._load_sq(changes))
+
+    def try_plan(self, choice: Sequence[int], order: Sequence[int] | None) -> Scored:
+        """F and key of another allocation under another priority order (zone model)."""
         self.evaluations += 1
-        ends, free = self.ev.run(self.choice, order)
+        ev = self.ev
+        ends, free = ev.run(choice, order)
         self.steps += self.n
-        return self._scored(self.q, max((e[3] for e in ends), default=0.0), self.c, sum(free),
-                            self.load_sq)
+        changes = {k: o for k, o in enumerate(choice) if o != self.choice[k]}
+        q = sum(ev.option_quality[k][o] for k, o in enumerate(choice))
+        c = sum(ev.option_cost[k][o] for k, o in enumerate(choice))
+        return self._scored(q, max((e[3] for e in ends), default=0.0), c, sum(free),
+                            self._load_sq(changes))
 
     def _scored(self, q: float, mk: float, c: float, free_sum: float, load_sq: float) -> Scored:
         ev = self.ev
@@ -131,16 +178,7 @@ class Search:
         self.evaluations += 1
         ev = self.ev
         if ev.zoned:
-            choice = list(self.choice)
-            q, c = self.q, self.c
-            for k, o in changes.items():
-                q += ev.option_quality[k][o] - ev.option_quality[k][choice[k]]
-                c += ev.option_cost[k][o] - ev.option_cost[k][choice[k]]
-                choice[k] = o
-            ends, free = ev.run(choice, self.order)
-            self.steps += self.n
-            return self._scored(q, max((e[3] for e in ends), default=0.0), c, sum(free),
-                                self._load_sq(changes))
+            return self._try_zoned(changes)
         k0 = min(changes)
         last = max(changes)
         free = list(self.free_before[k0])
@@ -295,11 +333,16 @@ def _option_of(ev: Evaluator, k: int, agents: tuple[int, ...]) -> int | None:
 
 
 def best_moves(search: Search, bricks: Iterable[int], window: int, count: int,
-               eps: float = 1e-9) -> list[tuple[float, str, dict[int, int]]]:
-    """The `count` best improving changes (gain in search key), best first, one per brick."""
+               eps: float = 1e-9, sample: tuple[int, random.Random] | None = None,
+               ) -> list[tuple[float, str, dict[int, int]]]:
+    """The `count` best improving changes (gain in search key), best first, one per brick;
+    `sample` = (size, rng): time only a random sample of that many candidates."""
     base = search.current.key
     found = []
-    for kind, changes in moves(search, bricks, window):
+    candidates = moves(search, bricks, window)
+    if sample is not None and len(candidates) > sample[0]:
+        candidates = sample[1].sample(candidates, sample[0])
+    for kind, changes in candidates:
         gain = search.try_change(changes).key - base
         if gain > eps:
             found.append((gain, kind, changes))
@@ -322,3 +365,76 @@ def perturb(search: Search, rng: random.Random, size: int) -> dict[int, int]:
         others = [o for o in range(len(search.ev.option_agents[k])) if o != search.choice[k]]
         changes[k] = rng.choice(others)
     return changes
+
+
+def list_schedule(ev: Evaluator, allowed: Allowed | None = None, rule: str = "finish",
+                  ) -> tuple[list[int], list[int]]:
+    """Zone model S: a greedy list schedule that also chooses the priority order.  Each
+    step takes, among the bricks whose enabling bricks are already scheduled, the one
+    whose best option (by marginal F, ties to the earlier finish) finishes first, and
+    books it (serial schedule generation, as the Evaluator does).  Returns (allocation,
+    order); ties by brick order, so the result is a pure function of the view."""
+    allowed = _allowed(ev, allowed)
+    n = len(ev.option_agents)
+    waiting = [len({i for lst in ev.preds[k] for i, _a, _d in lst}) for k in range(n)]
+    succ: list[set[int]] = [set() for _ in range(n)]
+    for k in range(n):
+        for lst in ev.preds[k]:
+            for i, _a, _d in lst:
+                succ[i].add(k)
+    ready = [k for k in range(n) if waiting[k] == 0]
+    free = [0.0] * ev.n_agents
+    ends: list = [None] * n
+    cal = ev.new_calendars()
+    choice = [0] * n
+    order: list[int] = []
+    mk = 0.0
+    while ready:
+        best = None
+        for k in ready:
+            mine = None
+            for o in allowed[k]:
+                e = ev.advance(k, o, free, ends, cal, commit=False)
+                bid = ev.wq * ev.option_quality[k][o] - ev.wc * ev.option_cost[k][o] \
+                    - ev.wd * (max(mk, e[3]) - mk)
+                rank = (-bid, e[3], o)
+                if mine is None or rank < mine[0]:
+                    mine = (rank, o)
+            if rule == "finish":
+                key = (mine[0][1], k)
+            elif rule == "start":
+                e = ev.advance(k, mine[1], free, ends, cal, commit=False)
+                key = (e[0], mine[0][1], k)
+            else:
+                key = (mine[0], k)
+            if best is None or key < best[0]:
+                best = (key, None, k, mine[1])
+        _f, _r, k, o = best
+        ends[k] = ev.advance(k, o, free, ends, cal)
+        mk = max(mk, ends[k][3])
+        choice[k] = o
+        order.append(k)
+        ready.remove(k)
+        for j in sorted(succ[k]):
+            waiting[j] -= 1
+            if waiting[j] == 0:
+                ready.append(j)
+        ready.sort()
+    return choice, order
+
+
+def zone_market(ev: Evaluator, tie_weight: float = 0.0, improve_passes: int = 1,
+                allowed: Allowed | None = None, balance_weight: float = 0.0,
+                ) -> tuple[list[int], list[int]]:
+    """Zone model S: the best (by F) of the wall-order auction and the list schedules by
+    earliest finish and by bid, then `improve_passes` single-brick sweeps in its order.
+    Returns (allocation, priority order)."""
+    n = len(ev.option_agents)
+    candidates = [(auction(ev, tie_weight, 0, allowed, balance_weight), list(range(n)))]
+    candidates += [list_schedule(ev, allowed, rule) for rule in ("finish", "bid")]
+    best = max(candidates, key=lambda c: ev.score(c[0], c[1]))     # ties: the first
+    search = Search(ev, best[0], tie_weight, balance_weight, order=best[1])
+    for _ in range(improve_passes):
+        if not sweep(search, allowed=allowed):
+            break
+    return search.choice, list(search.order)

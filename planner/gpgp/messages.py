@@ -114,6 +114,7 @@ class Proposal:
     kind: str                                   # "reassign" | "swap" | "pair" | "market"
     moves: tuple[Move, ...]
     gain: float
+    order: tuple[str, ...] = ()                 # zone model: a new priority order (brick ids)
 
 
 # ---------------------------------------------------------------- messages

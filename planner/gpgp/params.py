@@ -31,6 +31,10 @@ class GpgpParams:
     tie_weight: float = 1e-6            # secondary score: mean agent finish, breaks F plateaus
     balance_weight: float = 1e-6        # tertiary: Σ busy² (equal F: spread work over the team)
     eps: float = 1e-9                   # a gain smaller than this is no gain
+    # zone model (every timing is a serial schedule generation, dearer than the chain's)
+    zone_market_passes: int = 0         # single-brick sweeps after the zone model's S
+    trade_zone_sample: int = 24         # candidate moves each agent times per trade round
+    trade_zone_max_work: int = 150_000  # trade_max_work under the zone model
 
     @classmethod
     def from_options(cls, params: dict[str, Any] | None) -> "GpgpParams":
