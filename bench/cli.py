@@ -58,6 +58,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     s.add_argument("--plot", default=None, metavar="PNG", help="default docs/scaling.png")
     s.add_argument("--out", default=None, metavar="MD",
                    help="markdown file whose scaling section is rewritten (default: print only)")
+    s.add_argument("--model", default="chain", choices=("chain", "zones", "both"),
+                   help="domain model: the paper's chain (default; section 'scaling'), the "
+                        "zone model (section 'scaling-zones', bench/results/scaling-zones.csv) "
+                        "or both")
     s.set_defaults(handler=cmd_scaling)
 
 
@@ -114,8 +118,10 @@ def cmd_scaling(args: argparse.Namespace) -> int:
                             seed=args.seed, criteria=_criteria(args.criteria),
                             exact_limit=args.exact_limit, heuristic_timeout=args.timeout,
                             python_memory=not args.no_python_memory,
-                            csv_path=args.csv or scaling.DEFAULT_CSV,
-                            plot_path=args.plot or scaling.DEFAULT_PLOT, out=args.out,
-                            command=_command())
+                            csv_path=args.csv or (None if args.model == "zones"
+                                                 else scaling.DEFAULT_CSV),
+                            plot_path=args.plot or (None if args.model == "zones"
+                                                    else scaling.DEFAULT_PLOT),
+                            out=args.out, command=_command(), model=args.model)
     except ValueError as exc:
         raise InputError([Problem("--solvers", str(exc))]) from None

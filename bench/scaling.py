@@ -31,6 +31,10 @@ DEFAULT_SOLVERS = ("gpgp", "gpgp-paper", "auction", "exact")
 DEFAULT_CSV = RESULTS / "scaling.csv"
 DEFAULT_PLOT = Path(__file__).resolve().parent.parent / "docs" / "scaling.png"
 SECTION = "scaling"
+ZONES_SECTION = "scaling-zones"
+ZONES_CSV = RESULTS / "scaling-zones.csv"
+ZONES_PLOT = Path(__file__).resolve().parent.parent / "docs" / "scaling-zones.png"
+ZONE_TARGET_TIME_S, ZONE_TARGET_GAP = 6.0, 0.02      # issue 10: a tenth of 60 s, 2 %
 TARGET_SIZES, TARGET_AGENTS, TARGET_TIME_S = (100, 200), (6, 10), 10.0
 
 
@@ -64,6 +68,7 @@ class Measurement:
     violations: int
     error: str
     first_violation: str
+    model: str = "chain"        # domain model: the paper's chain or mortar's zones
 
 
 def _rss_mb() -> float:
@@ -72,7 +77,8 @@ def _rss_mb() -> float:
 
 
 def measure(bricks: int, agents: int, seed: int, criteria: tuple[float, float, float],
-            solver: SolverSpec, time_limit: float, python_memory: bool = True) -> Measurement:
+            solver: SolverSpec, time_limit: float, python_memory: bool = True,
+            model: str = "chain") -> Measurement:
     """One solve of one scaling mission, in this process (run it in a fresh one)."""
     import tracemalloc
 
@@ -82,7 +88,7 @@ def measure(bricks: int, agents: int, seed: int, criteria: tuple[float, float, f
 
     spec = gen.scaling_spec(seed, bricks, agents)
     mission = gen.load(gen.generate(spec)).with_criteria(*criteria)
-    problem = derive_problem(mission)
+    problem = derive_problem(mission, model=model)
     options = SolveOptions(variant=solver.variant, seed=0,
                            time_limit_s=time_limit if solver.engine == "exact" else None,
                            params=dict(solver.params))
@@ -100,7 +106,7 @@ def measure(bricks: int, agents: int, seed: int, criteria: tuple[float, float, f
         plan, result = plan_mission(mission, solver.engine, options, problem=problem)
         elapsed = time.perf_counter() - started
     except Exception as exc:  # noqa: BLE001 - reported, never hidden
-        return failed(base, f"{type(exc).__name__}: {exc}")
+        return failed(base, f"{type(exc).__name__}: {exc}", model)
     peak = _rss_mb()
     py_peak = math.nan
     if python_memory and solver.engine != "exact":
@@ -121,15 +127,16 @@ def measure(bricks: int, agents: int, seed: int, criteria: tuple[float, float, f
         proven_gap=float(info["gap"]) if info.get("gap") is not None else math.nan,
         hint_source=str(info.get("source", "")), check_ok=not violations,
         violations=len(violations), error="",
-        first_violation=violations[0] if violations else "")
+        first_violation=violations[0] if violations else "", model=model)
 
 
-def failed(base: dict[str, Any], error: str) -> Measurement:
+def failed(base: dict[str, Any], error: str, model: str = "chain") -> Measurement:
     nan = math.nan
     return Measurement(**base, objective=nan, quality=nan, makespan_s=nan, cost=nan, time_s=nan,
                        peak_rss_mb=nan, rss_growth_mb=nan, python_peak_mb=nan, status="",
                        proven_optimal=False, best_bound=nan, proven_gap=nan, hint_source="",
-                       check_ok=False, violations=0, error=error, first_violation="")
+                       check_ok=False, violations=0, error=error, first_violation="",
+                       model=model)
 
 
 def _child(conn, args) -> None:
@@ -142,13 +149,13 @@ def _child(conn, args) -> None:
 
 
 def measure_isolated(bricks: int, agents: int, seed: int, criteria, solver: SolverSpec,
-                     time_limit: float, timeout_s: float, python_memory: bool = True
-                     ) -> Measurement:
+                     time_limit: float, timeout_s: float, python_memory: bool = True,
+                     model: str = "chain") -> Measurement:
     """`measure` in a fresh spawned process, killed after `timeout_s`."""
     ctx = multiprocessing.get_context("spawn")
     parent, child = ctx.Pipe(duplex=False)
     proc = ctx.Process(target=_child, args=(child, (bricks, agents, seed, criteria, solver,
-                                                     time_limit, python_memory)))
+                                                     time_limit, python_memory, model)))
     proc.start()
     child.close()
     spec = gen.scaling_spec(seed, bricks, agents)
@@ -167,14 +174,15 @@ def measure_isolated(bricks: int, agents: int, seed: int, criteria, solver: Solv
             proc.kill()
         proc.join()
     if set(data) == {"error"}:
-        return failed(base, data["error"])
+        return failed(base, data["error"], model)
     return Measurement(**data)
 
 
 def run(sizes=SIZES, agents=AGENTS, solvers=None, seed: int = 0,
         criteria=((0.5, 0.35, 0.15),), exact_limit: float = 60.0,
         heuristic_timeout: float = 900.0, python_memory: bool = True,
-        progress=print, csv_path: str | Path | None = None) -> list[Measurement]:
+        progress=print, csv_path: str | Path | None = None, model: str = "chain",
+        ) -> list[Measurement]:
     solvers = list(SOLVERS if solvers is None else solvers)
     out: list[Measurement] = []
     for crit in criteria:
@@ -184,7 +192,7 @@ def run(sizes=SIZES, agents=AGENTS, solvers=None, seed: int = 0,
                 for s in solvers:
                     timeout = exact_limit + 120.0 if s.engine == "exact" else heuristic_timeout
                     m = measure_isolated(n, a, seed, crit, s, exact_limit, timeout,
-                                         python_memory)
+                                         python_memory, model)
                     out.append(m)
                     cell.append(m)
                 if csv_path:
@@ -341,6 +349,68 @@ def target_lines(rs: list[Measurement]) -> list[str]:
     return out
 
 
+def zones_markdown(rows: list[Measurement], command: str, exact_limit: float, elapsed_s: float,
+                   plot_path: str | Path | None, csv_path: str | Path | None) -> str:
+    """The zone model's scaling section with issue 10's targets."""
+    crits = sorted({(r.alpha, r.beta, r.gamma) for r in rows}, reverse=True)
+    lines = ["## Scaling under the zone model", "",
+             f"Command: `{command}`; CP-SAT time limit {exact_limit:g} s; whole run "
+             f"{elapsed_s:.0f} s.", f"Machine: {machine()}. Other jobs shared the machine, so "
+             "times carry noise.", "",
+             "The same seeded missions as the chain's scaling table, planned under the zone "
+             "model (no offset chain; piles and wall sections are one-at-a-time zones). "
+             "Best F = the best F any solver found in the cell; gap = (best − F) / best. "
+             f"Targets: gpgp F ≥ CP-SAT's {exact_limit:g}-s incumbent in at most "
+             f"{ZONE_TARGET_TIME_S:g} s, gpgp's mean gap ≤ {100 * ZONE_TARGET_GAP:g} %, gpgp "
+             "never below the auction."]
+    if plot_path:
+        lines += ["", f"![planning time against size, zone model]({Path(plot_path).name})"]
+    for crit in crits:
+        rs = [r for r in rows if (r.alpha, r.beta, r.gamma) == crit]
+        lines += ["", f"### Criteria {_crit(crit)}", "",
+                  "| bricks | agents | gpgp time | gpgp F (makespan) | auction F (makespan) | "
+                  "CP-SAT F (makespan) | CP-SAT status (proven gap) | gpgp gap to best | "
+                  f"gpgp ≥ CP-SAT in ≤ {ZONE_TARGET_TIME_S:g} s | gpgp ≥ auction |",
+                  "|---|---|---|---|---|---|---|---|---|---|"]
+        gaps = []
+        for n in sorted({r.bricks for r in rs}):
+            for a in sorted({r.agents for r in rs}):
+                cell = {r.solver: r for r in rs if r.bricks == n and r.agents == a}
+                g, au, e = cell.get("gpgp"), cell.get("auction"), cell.get("exact")
+                if g is None:
+                    continue
+                ok = [x for x in cell.values() if x.check_ok]
+                best = max((x.objective for x in ok), default=math.nan)
+                gap = (best - g.objective) / abs(best) if g.check_ok and best else math.nan
+                if math.isfinite(gap):
+                    gaps.append(gap)
+                vs_e = ("–" if e is None or not e.check_ok else
+                        "yes" if g.check_ok and g.objective >= e.objective - 1e-9
+                        and g.time_s <= ZONE_TARGET_TIME_S else "NO")
+                vs_a = ("–" if au is None or not au.check_ok else
+                        "yes" if g.check_ok and g.objective >= au.objective - 1e-9 else "NO")
+                lines.append(f"| {n} | {a} | {_t(g)} | {_fm(g)} | {_fm(au)} | {_fm(e)} | "
+                             f"{_status(e) if e else '–'} | {pct(gap)} | {vs_e} | {vs_a} |")
+        if gaps:
+            mean = sum(gaps) / len(gaps)
+            lines += ["", f"gpgp's mean gap to the best F found: {pct(mean)} over {len(gaps)} "
+                          f"cells (target ≤ {100 * ZONE_TARGET_GAP:g} %: "
+                          f"{'met' if mean <= ZONE_TARGET_GAP else 'NOT met'})."]
+    bad = [r for r in rows if not r.check_ok]
+    lines += ["", f"Plans failing the checker, solver errors or timeouts: {len(bad)}."]
+    for r in bad[:20]:
+        lines.append(f"- {r.bricks} bricks, {r.agents} agents, {r.solver}: "
+                     f"{r.error or r.first_violation}")
+    if csv_path:
+        from bench.table1 import _rel
+        lines += ["", f"Per-solve results: `{_rel(csv_path)}`."]
+    return "\n".join(lines)
+
+
+def _fm(r: Measurement | None) -> str:
+    return "–" if r is None or r.error else f"{r.objective:.4f} ({r.makespan_s:.0f} s)"
+
+
 def _status(r: Measurement) -> str:
     if r.error:
         return "error"
@@ -406,7 +476,16 @@ def main(sizes=SIZES, agents=AGENTS, solvers: list[str] | None = None, seed: int
          criteria=((0.5, 0.35, 0.15),), exact_limit: float = 60.0,
          heuristic_timeout: float = 900.0, python_memory: bool = True,
          csv_path: str | Path | None = DEFAULT_CSV, plot_path: str | Path | None = DEFAULT_PLOT,
-         out: str | Path | None = None, command: str = "") -> int:
+         out: str | Path | None = None, command: str = "", model: str = "chain") -> int:
+    if model == "both":
+        return max(main(sizes, agents, solvers, seed, criteria, exact_limit, heuristic_timeout,
+                        python_memory, csv_path, plot_path, out, command, "chain"),
+                   main(sizes, agents, solvers, seed, criteria, exact_limit, heuristic_timeout,
+                        python_memory, None, None, out, command, "zones"))
+    if model == "zones":
+        return _main_zones(sizes, agents, solvers, seed, criteria, exact_limit,
+                           heuristic_timeout, python_memory, csv_path or ZONES_CSV,
+                           plot_path or ZONES_PLOT, out, command)
     specs = solver_specs(solvers)
     print(f"scaling: sizes {list(sizes)} × agents {list(agents)}; "
           f"{', '.join(s.label for s in specs)}; CP-SAT limit {exact_limit:g} s", flush=True)
@@ -424,4 +503,26 @@ def main(sizes=SIZES, agents=AGENTS, solvers: list[str] | None = None, seed: int
     if out:
         update_section(SECTION, body, out)
         print(f"updated section '{SECTION}' of {out}", file=sys.stderr)
+    return 1 if any(not r.check_ok for r in rows) else 0
+
+
+def _main_zones(sizes, agents, solvers, seed, criteria, exact_limit, heuristic_timeout,
+                python_memory, csv_path, plot_path, out, command) -> int:
+    specs = solver_specs(solvers or ["gpgp", "auction", "exact"])
+    print(f"scaling (zone model): sizes {list(sizes)} × agents {list(agents)}; "
+          f"{', '.join(s.label for s in specs)}; CP-SAT limit {exact_limit:g} s", flush=True)
+    started = time.perf_counter()
+    rows = run(sizes, agents, specs, seed, criteria, exact_limit, heuristic_timeout,
+               python_memory, progress=lambda line: print(line, flush=True), csv_path=csv_path,
+               model="zones")
+    elapsed = time.perf_counter() - started
+    if plot_path:
+        plot(rows, plot_path)
+    body = zones_markdown(rows, command or "mortar bench scaling --model zones", exact_limit,
+                          elapsed, plot_path, csv_path)
+    print()
+    print(body)
+    if out:
+        update_section(ZONES_SECTION, body, out)
+        print(f"updated section '{ZONES_SECTION}' of {out}", file=sys.stderr)
     return 1 if any(not r.check_ok for r in rows) else 0
