@@ -32,6 +32,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     t.add_argument("--out", default=None, metavar="MD",
                    help="markdown file whose table1 section is rewritten "
                         "(e.g. docs/BENCHMARKS.md; default: print only)")
+    t.add_argument("--model", default="chain", choices=("chain", "zones", "both"),
+                   help="domain model: the paper's chain (default; section 'table1'), the zone "
+                        "model (section 'table1-zones', bench/results/table1-zones.csv) or both")
     t.set_defaults(handler=cmd_table1)
 
     s = bsub.add_parser("scaling", help="planning time and memory against size",
@@ -96,8 +99,9 @@ def cmd_table1(args: argparse.Namespace) -> int:
         raise InputError([Problem("--missions", f"must be at least 1, got {args.missions}")])
     try:
         return table1.main(seed=args.seed, count=args.missions, time_limit=args.time_limit,
-                           csv_path=args.csv or table1.DEFAULT_CSV, out=args.out,
-                           solvers=_names(args.solvers), command=_command())
+                           csv_path=args.csv or (None if args.model == "zones"
+                                                 else table1.DEFAULT_CSV), out=args.out,
+                           solvers=_names(args.solvers), command=_command(), model=args.model)
     except ValueError as exc:
         raise InputError([Problem("--solvers", str(exc))]) from None
 

@@ -36,6 +36,8 @@ HEURISTICS = (SolverSpec("gpgp", "gpgp", "mortar"), SolverSpec("gpgp-paper", "gp
               SolverSpec("auction-paper", "auction", "paper"))
 DEFAULT_CSV = RESULTS / "table1.csv"
 SECTION = "table1"
+ZONES_CSV = RESULTS / "table1-zones.csv"
+ZONES_SECTION = "table1-zones"
 
 
 @dataclass(frozen=True)
@@ -66,6 +68,7 @@ class Row:
     violations: int
     error: str
     first_violation: str
+    model: str = "chain"       # domain model: the paper's chain or mortar's zones
 
 
 def _ratio(a: float, b: float) -> float:
@@ -93,7 +96,7 @@ def solver_specs(include_gpgp: bool | None = None, names: list[str] | None = Non
 def run(seed: int = 1, count: int = 20, time_limit: float = 60.0,
         specs: list[SolverSpec] | None = None, criteria=CRITERIA,
         progress: Callable[[str], None] | None = print,
-        csv_path: str | Path | None = None) -> list[Row]:
+        csv_path: str | Path | None = None, model: str = "chain") -> list[Row]:
     """Solve every mission × criteria with the exact solver and each heuristic."""
     specs = solver_specs() if specs is None else specs
     rows: list[Row] = []
@@ -104,7 +107,7 @@ def run(seed: int = 1, count: int = 20, time_limit: float = 60.0,
         proven, exact_times, bad = 0, [], []
         for crit in criteria:
             mission = base.with_criteria(*crit)
-            problem = derive_problem(mission)
+            problem = derive_problem(mission, model=model)
             ex = run_solver(mission, problem, EXACT,
                             SolveOptions(seed=0, time_limit_s=time_limit))
             info = ex.info or {}
@@ -130,7 +133,8 @@ def run(seed: int = 1, count: int = 20, time_limit: float = 60.0,
                     cpsat_time_s=float((out.info or {}).get("solver_time_s", math.nan))
                     if spec.engine == "exact" else math.nan,
                     exact_proven=is_proven, check_ok=out.ok, violations=len(out.violations),
-                    error=out.error, first_violation=out.violations[0] if out.violations else ""))
+                    error=out.error, first_violation=out.violations[0] if out.violations else "",
+                    model=model))
                 if not out.ok:
                     bad.append(f"{spec.label}@{_crit(crit)}: "
                                f"{out.error or out.violations[0]}")
@@ -181,7 +185,8 @@ def summarise(rows: list[Row]) -> dict[tuple[str, tuple[float, float, float]], C
 
 
 def markdown(rows: list[Row], seed: int, count: int, time_limit: float, command: str,
-             elapsed_s: float, csv_path: str | Path | None = DEFAULT_CSV) -> str:
+             elapsed_s: float, csv_path: str | Path | None = DEFAULT_CSV,
+             model: str = "chain") -> str:
     """The docs/BENCHMARKS.md section of a table1 run."""
     cells = summarise(rows)
     labels = [label for label in ["gpgp", "gpgp-paper", "auction", "auction-paper"]
@@ -193,8 +198,14 @@ def markdown(rows: list[Row], seed: int, count: int, time_limit: float, command:
     n_proven = sum(r.exact_proven for r in exact_rows)
     failures = [r for r in rows if not r.check_ok]
     lines = [
-        "## Table I: optimality gap against the exact optimum",
+        "## Table I: optimality gap against the exact optimum" if model == "chain" else
+        "## Table I under the zone model: gap against CP-SAT's best plan",
         "",
+        *([] if model == "chain" else [
+            "The same missions and criteria planned under the zone model (no offset chain; "
+            "piles and wall sections one at a time).  CP-SAT rarely proves these optimal "
+            "within its limit, so F* is its best plan and a negative gap means the heuristic "
+            "beat it.", ""]),
         f"Command: `{command}` — {count} missions (seed {seed}) × {len(crits)} criteria; "
         f"CP-SAT time limit {time_limit:g} s; whole run {elapsed_s:.0f} s.",
         f"Machine: {machine()} (shared with other jobs during the run).",
@@ -305,7 +316,13 @@ def _ms(t: float) -> str:
 
 def main(seed: int = 1, count: int = 20, time_limit: float = 60.0,
          csv_path: str | Path | None = DEFAULT_CSV, out: str | Path | None = None,
-         solvers: list[str] | None = None, command: str = "") -> int:
+         solvers: list[str] | None = None, command: str = "", model: str = "chain") -> int:
+    if model == "both":
+        return max(main(seed, count, time_limit, csv_path, out, solvers, command, "chain"),
+                   main(seed, count, time_limit, None, out, solvers, command, "zones"))
+    section = SECTION
+    if model == "zones":
+        csv_path, section = csv_path or ZONES_CSV, ZONES_SECTION
     specs = solver_specs(names=solvers)
     print(f"table1: {count} missions (seed {seed}) × {len(CRITERIA)} criteria; exact + "
           f"{', '.join(s.label for s in specs)}; CP-SAT limit {time_limit:g} s", flush=True)
@@ -314,16 +331,16 @@ def main(seed: int = 1, count: int = 20, time_limit: float = 60.0,
               file=sys.stderr)
     started = time.perf_counter()
     rows = run(seed, count, time_limit, specs,
-               progress=lambda line: print(line, flush=True), csv_path=csv_path)
+               progress=lambda line: print(line, flush=True), csv_path=csv_path, model=model)
     elapsed = time.perf_counter() - started
     body = markdown(rows, seed, count, time_limit, command or "mortar bench table1", elapsed,
-                    csv_path)
+                    csv_path, model)
     print()
     print(body)
     if csv_path:
         print(f"\nwrote {csv_path}", file=sys.stderr)
     if out:
-        update_section(SECTION, body, out)
-        print(f"updated section '{SECTION}' of {out}", file=sys.stderr)
+        update_section(section, body, out)
+        print(f"updated section '{section}' of {out}", file=sys.stderr)
     failed = sum(not r.check_ok for r in rows)
     return 1 if failed else 0

@@ -67,8 +67,8 @@ def solve(problem: Problem, options: SolveOptions) -> SolveResult:
         "trade_restarts": lead.stats["restarts"],
         "objective": round(evaluator.score(choice, order), 12),
     }
-    if order is not None:
-        info["order_moves"] = lead.stats.get("order_accepted", 0)
+    if order is not None:          # the zone model's priority order the agents agreed on
+        info["priority_order"] = [problem.bricks[k].id for k in order]
     if params.as_dict() != GpgpParams().as_dict():
         info["params"] = {k: v for k, v in params.as_dict().items()
                           if v != getattr(GpgpParams(), k)}
