@@ -57,8 +57,9 @@ def test_every_solvers_zone_plans_pass_the_checker(plans):
 
 def test_zones_beat_the_chain_on_mbzirc2020(plans):
     m, plan, _ = plans[("mbzirc2020", "gpgp")]
-    chain, _ = plan_mission(m, "gpgp", SolveOptions(variant="paper"))
+    chain, _ = plan_mission(m, "gpgp", problem=derive_problem(m, model="chain"))
     assert chain.solver["model"] == "chain"
+    assert chain.metrics.makespan_s == pytest.approx(1432.767, abs=1e-3)   # issue 10's figure
     assert plan.metrics.makespan_s <= 0.6 * chain.metrics.makespan_s
 
 
@@ -123,9 +124,12 @@ def test_the_paper_variant_keeps_the_chain_and_its_plans():
             _plan, again = plan_mission(m, solver, SolveOptions(variant="paper"), problem=p)
             assert res.schedule == again.schedule
             assert check_plan(m, plan) == []
-    # the chain's makespan of the competition mission, as measured before the zone model
-    plan, _ = plan_mission(_shipped("mbzirc2020"), "gpgp", SolveOptions(variant="paper"))
-    assert plan.metrics.makespan_s == pytest.approx(1432.767, abs=1e-3)
+    # the paper variant's makespans of the competition mission, measured before the zone
+    # model existed (commit cb129bb): gpgp 1836.63 s, the auction 1432.767 s
+    m = _shipped("mbzirc2020")
+    for solver, expected in (("gpgp", 1836.63), ("auction", 1432.767)):
+        plan, _ = plan_mission(m, solver, SolveOptions(variant="paper"))
+        assert plan.metrics.makespan_s == pytest.approx(expected, abs=1e-3), solver
 
 
 def test_orange_isolation_is_dropped_only_where_the_zones_cover_it():

@@ -276,12 +276,14 @@ class PlanningAgent:
         mine = [k for k in range(s.n) if self._lead(k)]
         sample = None
         if self.ev.zoned:           # a seeded sample of the candidates (the same every run)
-            sample = (p.trade_zone_sample, random.Random(f"{self.seed}:{self.id}:"
+            size = p.trade_zone_max_work // max(1, p.trade_zone_rounds * len(self.team) * s.n)
+            sample = (max(8, min(p.trade_zone_sample, size)),
+                      random.Random(f"{self.seed}:{self.id}:"
                                                          f"{self.trade_round}:"
                                                          f"{self.stats['restarts']}"))
-        for gain, kind, changes in market.best_moves(s, mine, p.trade_swap_window,
-                                                     p.trade_proposals, p.eps, sample):
-            proposals.append(self._proposal(kind, changes, gain))
+        for gain, kind, changes, order in market.best_moves(s, mine, p.trade_swap_window,
+                                                            p.trade_proposals, p.eps, sample):
+            proposals.append(self._proposal(kind, changes, gain, order))
         self._broadcast(TradeProposals(self.id, self.trade_round, tuple(proposals),
                                        s.steps))
 
@@ -333,8 +335,16 @@ class PlanningAgent:
                          or work >= (p.trade_zone_max_work if self.ev.zoned
                                      else p.trade_max_work))
         if accepted and not out_of_budget:
+            self.stall = 0
             self._propose()
             return
+        # zone model: the candidates were a sample; a round without a gain is no local
+        # optimum yet, so draw new samples for a few rounds before perturbing
+        self.stall = getattr(self, "stall", 0) + 1
+        if self.ev.zoned and self.stall <= p.trade_zone_stall and not out_of_budget:
+            self._propose()
+            return
+        self.stall = 0
         if not accepted and self.stats["restarts"] < p.trade_restarts and not out_of_budget:
             self.stats["restarts"] += 1
             rng = random.Random(f"{self.seed}:{self.stats['restarts']}")

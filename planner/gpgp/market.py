@@ -116,20 +116,29 @@ class Search:
         self.load_sq = sum(b * b for b in self.busy)
         self.current = self._scored(self.q, self.makespan, self.c, sum(free), self.load_sq)
 
-    def _try_zoned(self, changes: dict[int, int]) -> Scored:
+    def try_reorder(self, order: Sequence[int], p0: int) -> Scored:
+        """F and key of the current allocation in another priority order that agrees with
+        the current one before position p0 (zone model)."""
+        self.evaluations += 1
+        return self._try_zoned({}, order, p0)
+
+    def _try_zoned(self, changes: dict[int, int], order: Sequence[int] | None = None,
+                   p0: int | None = None) -> Scored:
         ev = self.ev
         choice = self.choice
         q, c = self.q, self.c
         for k, o in changes.items():
             q += ev.option_quality[k][o] - ev.option_quality[k][choice[k]]
             c += ev.option_cost[k][o] - ev.option_cost[k][choice[k]]
-        p0 = min(self.position[k] for k in changes)
+        if p0 is None:
+            p0 = min(self.position[k] for k in changes)
         snap = p0 // self.SNAPSHOT
         free_t, cal0, mk = self.snapshots[snap]
         free = list(free_t)
         cal = cal0.copy()
         ends = list(self.ends)
-        order = range(self.n) if self.order is None else self.order
+        if order is None:
+            order = range(self.n) if self.order is None else self.order
         start = snap * self.SNAPSHOT
         for p in range(start, self.n):
             k = order[p]
@@ -325,6 +334,29 @@ def moves(search: Search, bricks: Iterable[int], window: int) -> list[tuple[str,
     return out
 
 
+def order_moves(search: Search, bricks: Iterable[int], window: int) -> list[tuple]:
+    """Zone model: move a brick up to `window` places earlier or later in the priority
+    order, never past a brick it enables or is enabled by.  Each candidate is ("order",
+    {brick: its option}, (new order, first changed position))."""
+    ev = search.ev
+    order = list(range(search.n)) if search.order is None else list(search.order)
+    preds = [{i for lst in per for i, _a, _d in lst} for per in ev.preds]
+    out = []
+    for k in bricks:
+        p = search.position[k]
+        for q in range(p - 1, max(-1, p - window - 1), -1):      # earlier
+            if order[q] in preds[k]:
+                break
+            new = order[:q] + [k] + order[q:p] + order[p + 1:]
+            out.append(("order", {k: search.choice[k]}, (new, q)))
+        for q in range(p + 1, min(search.n, p + window + 1)):    # later
+            if k in preds[order[q]]:
+                break
+            new = order[:p] + order[p + 1:q + 1] + [k] + order[q + 1:]
+            out.append(("order", {k: search.choice[k]}, (new, p)))
+    return out
+
+
 def _option_of(ev: Evaluator, k: int, agents: tuple[int, ...]) -> int | None:
     for o, a in enumerate(ev.option_agents[k]):
         if a == agents:
@@ -339,14 +371,20 @@ def best_moves(search: Search, bricks: Iterable[int], window: int, count: int,
     `sample` = (size, rng): time only a random sample of that many candidates."""
     base = search.current.key
     found = []
-    candidates = moves(search, bricks, window)
+    bricks = list(bricks)
+    candidates = [(kind, changes, None) for kind, changes in moves(search, bricks, window)]
+    if search.ev.zoned:
+        candidates += order_moves(search, bricks, window)
     if sample is not None and len(candidates) > sample[0]:
         candidates = sample[1].sample(candidates, sample[0])
-    for kind, changes in candidates:
-        gain = search.try_change(changes).key - base
+    for kind, changes, order in candidates:
+        if order is None:
+            gain = search.try_change(changes).key - base
+        else:
+            gain = search.try_reorder(order[0], order[1]).key - base
         if gain > eps:
-            found.append((gain, kind, changes))
-    found.sort(key=lambda g: (-g[0], sorted(g[2].items())))
+            found.append((gain, kind, changes, order[0] if order else None))
+    found.sort(key=lambda g: (-g[0], g[1], sorted(g[2].items())))
     out, used = [], set()
     for g in found:
         if used.isdisjoint(g[2]):

@@ -33,8 +33,10 @@ class GpgpParams:
     eps: float = 1e-9                   # a gain smaller than this is no gain
     # zone model (every timing is a serial schedule generation, dearer than the chain's)
     zone_market_passes: int = 0         # single-brick sweeps after the zone model's S
-    trade_zone_sample: int = 24         # candidate moves each agent times per trade round
-    trade_zone_max_work: int = 150_000  # trade_max_work under the zone model
+    trade_zone_sample: int = 200        # most candidate moves an agent times per trade round
+    trade_zone_rounds: int = 20         # ... fewer, so that the work budget lasts this many
+    trade_zone_max_work: int = 250_000  # trade_max_work under the zone model
+    trade_zone_stall: int = 4           # fresh samples after a round without a gain
 
     @classmethod
     def from_options(cls, params: dict[str, Any] | None) -> "GpgpParams":
