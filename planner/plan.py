@@ -48,7 +48,7 @@ class Action:
     partners: tuple[str, ...] = ()
     after: tuple[str, ...] = ()
     grip: int = 0                         # which grip point of the brick (joint bricks)
-    zones: tuple[str, ...] = ()           # conflict zones held (GP/PU: pick, GW/PD: place)
+    zones: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)

@@ -183,3 +183,20 @@ def test_calendars_find_the_earliest_free_gap():
         # no earlier start is free: candidates are t and the ends of bookings (+ before)
         cands = [t] + [hi + before for z in zones for _lo, hi in booked[z] if hi + before >= t]
         assert s == pytest.approx(min(x for x in cands if free(x)))
+
+
+def test_taems_yaml_round_trip_with_zones():
+    from planner.taems import yaml_io
+    m = _shipped("paper_mission1")
+    s = build_structure(m, "zones")
+    assert yaml_io.loads(yaml_io.dumps(s)) == s
+
+
+def test_a_plan_file_keeps_the_zones(tmp_path, plans):
+    from planner.plan import read_plan, write_plan
+    m, plan, _ = plans[("paper_mission1", "gpgp")]
+    for suffix in (".json", ".yaml"):
+        write_plan(plan, tmp_path / f"p{suffix}")
+        back = read_plan(tmp_path / f"p{suffix}")
+        assert back.actions() == plan.actions()
+        assert check_plan(m, back) == []

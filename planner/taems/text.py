@@ -5,6 +5,10 @@ Writing uses one layout (one element a line, `spec_task_group` for the root, flo
 `;` or `%` to the end of a line, commas or blanks between values, unknown fields ignored,
 `spec_task` and `spec_task_group` alike, subtasks/supertasks given on either side.  Every
 problem is reported as `InputError([Problem("line N", ...)])`.
+
+Conflict zones (the zone model) are written as `spec_non_consumable_resource`s (state 1,
+overloaded at 1: one holder) and the PU/PD methods that hold them as `spec_uses` links
+with `(hold_before s)` and `(hold_after s)`, mortar's extension of the classic format.
 """
 
 from __future__ import annotations
