@@ -265,7 +265,14 @@ def test_cli_writes_a_readable_structure(tmp_path, wall, suffix, fmt, capsys):
     from mortar.cli import main
     from tests.conftest import MISSIONS
 
+    from planner.domain import build_structure
+    from planner.mission import load_mission
+
     out = tmp_path / f"x{suffix}"
-    assert main(["taems", str(MISSIONS / "paper_mission1.yaml"), "-o", str(out)]) == 0
+    path = str(MISSIONS / "paper_mission1.yaml")
+    assert main(["taems", path, "--model", "chain", "-o", str(out)]) == 0
     assert fmt.loads(out.read_text(encoding="utf-8")) == wall
     assert f"{len(wall.methods)} methods" in capsys.readouterr().err
+    assert main(["taems", path, "-o", str(out)]) == 0          # default: the zone model
+    assert fmt.loads(out.read_text(encoding="utf-8")) == build_structure(load_mission(path),
+                                                                         "zones")
