@@ -384,7 +384,7 @@ def best_moves(search: Search, bricks: Iterable[int], window: int, count: int,
             gain = search.try_reorder(order[0], order[1]).key - base
         if gain > eps:
             found.append((gain, kind, changes, order[0] if order else None))
-    found.sort(key=lambda g: (-g[0], g[1], sorted(g[2].items())))
+    found.sort(key=lambda g: (-g[0], sorted(g[2].items())))
     out, used = [], set()
     for g in found:
         if used.isdisjoint(g[2]):
