@@ -4,7 +4,10 @@
 and stops early once the timeline has rejoined the old one).  `eft_market` is the
 paper's S (earliest finish in wall order); `auction` is mortar's objective-aware S (each
 brick to the bid with the best marginal F, then single-brick improvement); `moves` and
-`perturb` feed the trade phase.
+`perturb` feed the trade phase.  Under the zone model `Search` also carries a priority
+order and re-times from kept states (no early stop: the calendars differ for good),
+`zone_market` / `list_schedule` are the S that also choose the order, and `order_moves`
+move a brick within it.
 """
 
 from __future__ import annotations
