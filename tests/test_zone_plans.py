@@ -200,3 +200,17 @@ def test_a_plan_file_keeps_the_zones(tmp_path, plans):
         back = read_plan(tmp_path / f"p{suffix}")
         assert back.actions() == plan.actions()
         assert check_plan(m, back) == []
+
+
+def test_bench_table1_measures_the_zone_model_in_its_own_section(tmp_path):
+    from bench import table1
+    out = tmp_path / "B.md"
+    csv = tmp_path / "t.csv"
+    rc = table1.main(seed=3, count=1, time_limit=1.0, csv_path=csv, out=out,
+                     solvers=["gpgp", "auction"], model="zones")
+    text = out.read_text()
+    assert rc == 0 and "<!-- BEGIN table1-zones -->" in text and "<!-- BEGIN table1 -->" not in text
+    assert "Table I under the zone model" in text
+    import csv as csv_module
+    rows = list(csv_module.DictReader(csv.open()))
+    assert rows and {r["model"] for r in rows} == {"zones"}
