@@ -113,6 +113,7 @@ def _run_agent(args, mission, agent_id: str, mission_id: str, params_in: dict) -
     from planner.gpgp.network import NetParams, NetworkPlanningError, plan_agent, slot
     from planner.gpgp.params import GpgpParams
     from planner.problem import derive_problem
+    from planner.solvers import model_of
     from transport.base import TransportError
     from transport.liveness import Liveness
     from transport.zenoh_transport import (ZenohSettings, ZenohTransport, lease_ms,
@@ -123,7 +124,7 @@ def _run_agent(args, mission, agent_id: str, mission_id: str, params_in: dict) -
         params = GpgpParams.from_options(params_in)
     except (TypeError, ValueError) as exc:
         raise InputError([Problem("--param", str(exc))]) from None
-    problem = derive_problem(mission)
+    problem = derive_problem(mission, model=model_of(args.variant))
     team = tuple(a.id for a in problem.agents)
     listen, connect = tuple(args.listen), tuple(args.connect)
     if not (args.zenoh or listen or connect or args.scouting):

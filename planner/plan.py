@@ -151,7 +151,9 @@ def build_plan(mission: Mission, problem: Problem, schedule: Schedule, solver: d
         bricks_out[b.id] = {"colour": b.colour, "agents": list(option.agents),
                             "pile_index": picks[b.id], "pick": [_r(v) for v in pick],
                             "slot": [_r(v) for v in geometry.centre], "yaw_deg": geometry.yaw_deg}
+        held = {h.action: tuple(h.zones) for h in option.holds}
         for k, action in enumerate(ACTIONS):
+            zones = held.get("PU" if action in ("GP", "PU") else "PD", ())
             after: set[str] = set()
             for agent in option.agents:
                 prev = previous[(agent, action, b.id)]
@@ -175,7 +177,7 @@ def build_plan(mission: Mission, problem: Problem, schedule: Schedule, solver: d
                     end_s=_r(s.starts[k] + option.durations[k]),
                     target=tuple(_r(v) for v in target), yaw_deg=_r(yaw),
                     partners=tuple(x for x in option.agents if x != agent),
-                    after=tuple(sorted(after)), grip=g))
+                    after=tuple(sorted(after)), grip=g, zones=zones))
     for agent in actions:
         actions[agent].sort(key=lambda a: (a.start_s, a.end_s, problem.brick(a.brick).order,
                                            ACTIONS.index(a.action)))
@@ -211,6 +213,8 @@ def _action_dict(a: Action) -> dict[str, Any]:
     d["partners"] = list(a.partners)
     d["after"] = list(a.after)
     d["zones"] = list(a.zones)
+    if not a.zones:
+        del d["zones"]
     return d
 
 

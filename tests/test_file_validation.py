@@ -123,6 +123,7 @@ def test_plan_zones_are_optional_strings(tmp_path, plan_doc):
     from planner.plan import read_plan
 
     uav1_actions(plan_doc)[0]["zones"] = ["pile.red", "wall.0"]
+    uav1_actions(plan_doc)[1].pop("zones", None)        # absent: no zones
     p = read_plan(write_json(tmp_path / "p.json", plan_doc))
     assert p.agents["uav1"]["actions"][0].zones == ("pile.red", "wall.0")
     assert p.agents["uav1"]["actions"][1].zones == ()

@@ -32,7 +32,8 @@ from planner.gpgp.messages import (Assessment, Commitment, Commitments, Decision
                                    Message, Move, Proposal, Ready, ScheduledTask, Schedules,
                                    TradeProposals)
 from planner.gpgp.params import GpgpParams
-from planner.gpgp.scheduler import LocalSchedule, local_tasks, needed_by_others, schedule
+from planner.gpgp.scheduler import (LocalSchedule, local_tasks, needed_by_others, schedule,
+                                    schedule_zoned, zone_commitments)
 from planner.gpgp.transport import Transport
 from planner.gpgp.view import AgentView, shared_problem
 from planner.problem import AgentInfo, Problem
@@ -80,7 +81,10 @@ class PlanningAgent:
                                       "restarts": 0, "commit_rounds": 0}
         self.final: tuple[ScheduledTask, ...] | None = None
         self._s_cache: dict[tuple, list[int]] = {}
+        self._s_order: dict[tuple, list[int]] = {}
+        self.market_order: list[int] | None = None
         self.market_s: list[int] | None = None     # S after complex redundancy (mortar)
+        self.order: list[int] | None = None        # zone model: the brick priority order
         transport.register(self.id, self.handle)
 
     # ------------------------------------------------------------------ plumbing
@@ -184,8 +188,14 @@ class PlanningAgent:
         passes = self.params.market_improve_passes if passes is None else passes
         key = (passes, tuple(map(tuple, self.allowed)))
         if key not in self._s_cache:
-            self._s_cache[key] = market.auction(self.ev, self.params.tie_weight, passes,
-                                                self.allowed, self.params.balance_weight)
+            if self.ev.zoned:          # the zone model's S also sets the priority order
+                self._s_cache[key], self._s_order[key] = market.zone_market(
+                    self.ev, self.params.tie_weight, self.params.zone_market_passes,
+                    self.allowed, self.params.balance_weight)
+            else:
+                self._s_cache[key] = market.auction(self.ev, self.params.tie_weight, passes,
+                                                    self.allowed, self.params.balance_weight)
+        self.market_order = self._s_order.get(key)
         return self._s_cache[key]
 
     def _apply(self, messages: list[Message]) -> None:
@@ -235,8 +245,10 @@ class PlanningAgent:
     # ------------------------------------------------------------------ trade (mortar)
     def _start_trade(self) -> None:
         p = self.params
-        self.search = market.Search(self.ev, self.choice, p.tie_weight, p.balance_weight)
+        self.search = market.Search(self.ev, self.choice, p.tie_weight, p.balance_weight,
+                                    self.order)
         self.best_choice = list(self.choice)
+        self.best_order = self.order
         self.best_key = self.search.current.key
         self.trade_round = 0
         self.phase = "trade"
@@ -252,22 +264,35 @@ class PlanningAgent:
         if self.trade_round == 0 and self.id == self.team[0] and self.market_s:
             target = self.market_s
             changes = {k: o for k, o in enumerate(target) if o != s.choice[k]}
-            if changes:
+            order = self.market_order
+            if order is not None and order != (s.order or list(range(s.n))):
+                gain = s.try_plan(target, order).key - s.current.key
+                if gain > p.eps:
+                    proposals.append(self._proposal("market", changes, gain, order))
+            elif changes:
                 gain = s.try_change(changes).key - s.current.key
                 if gain > p.eps:
                     proposals.append(self._proposal("market", changes, gain))
         mine = [k for k in range(s.n) if self._lead(k)]
-        for gain, kind, changes in market.best_moves(s, mine, p.trade_swap_window,
-                                                     p.trade_proposals, p.eps):
-            proposals.append(self._proposal(kind, changes, gain))
+        sample = None
+        if self.ev.zoned:           # a seeded sample of the candidates (the same every run)
+            size = p.trade_zone_max_work // max(1, p.trade_zone_rounds * len(self.team) * s.n)
+            sample = (max(8, min(p.trade_zone_sample, size)),
+                      random.Random(f"{self.seed}:{self.id}:"
+                                                         f"{self.trade_round}:"
+                                                         f"{self.stats['restarts']}"))
+        for gain, kind, changes, order in market.best_moves(s, mine, p.trade_swap_window,
+                                                            p.trade_proposals, p.eps, sample):
+            proposals.append(self._proposal(kind, changes, gain, order))
         self._broadcast(TradeProposals(self.id, self.trade_round, tuple(proposals),
                                        s.steps))
 
-    def _proposal(self, kind: str, changes: dict[int, int], gain: float) -> Proposal:
+    def _proposal(self, kind: str, changes: dict[int, int], gain: float,
+                  order: list[int] | None = None) -> Proposal:
         bricks = self.shared.bricks
         moves = tuple(Move(bricks[k].id, tuple(bricks[k].options[o].agents))
                       for k, o in sorted(changes.items()))
-        return Proposal(kind, moves, gain)
+        return Proposal(kind, moves, gain, tuple(bricks[k].id for k in order or ()))
 
     def _changes(self, proposal: Proposal) -> dict[int, int]:
         out = {}
@@ -287,34 +312,59 @@ class PlanningAgent:
         accepted = 0
         for _gain, _sender, _n, pr in ranked:
             changes = self._changes(pr)
-            if s.try_change(changes).key > s.current.key + p.eps:
+            if pr.order:
+                order = [self.index[b] for b in pr.order]
+                self.ev.check_order(order)
+                choice = list(s.choice)
+                for k, o in changes.items():
+                    choice[k] = o
+                if s.try_plan(choice, order).key > s.current.key + p.eps:
+                    s.load(choice, order)
+                    accepted += 1
+            elif s.try_change(changes).key > s.current.key + p.eps:
                 s.apply(changes)
                 accepted += 1
         self.stats["trade_accepted"] += accepted
         if s.current.key > self.best_key + p.eps:
             self.best_key, self.best_choice = s.current.key, list(s.choice)
+            self.best_order = list(s.order) if s.order is not None else None
         work = sum(m.work for m in messages)
         self.stats["trade_work"] = work
         self.trade_round += 1
         out_of_budget = (self.trade_round >= p.trade_max_rounds
-                         or work >= p.trade_max_work)
+                         or work >= (p.trade_zone_max_work if self.ev.zoned
+                                     else p.trade_max_work))
         if accepted and not out_of_budget:
+            self.stall = 0
             self._propose()
             return
+        # zone model: the candidates were a sample; a round without a gain is no local
+        # optimum yet, so draw new samples for a few rounds before perturbing
+        self.stall = getattr(self, "stall", 0) + 1
+        if self.ev.zoned and self.stall <= p.trade_zone_stall and not out_of_budget:
+            self._propose()
+            return
+        self.stall = 0
         if not accepted and self.stats["restarts"] < p.trade_restarts and not out_of_budget:
             self.stats["restarts"] += 1
             rng = random.Random(f"{self.seed}:{self.stats['restarts']}")
+            s.order = self.best_order
             s.load(self.best_choice)
             s.apply(market.perturb(s, rng, p.trade_perturb_size))
             self._propose()
             return
         self.choice = list(self.best_choice)
+        self.order = self.best_order
         self._start_commitments()
 
     # ------------------------------------------------------------------ commitments
     def _start_commitments(self) -> None:
         self.tasks = local_tasks(self.shared, self.choice, self.id)
         self.needed = needed_by_others(self.shared, self.choice, self.id)
+        if self.ev.zoned:
+            self.needed = sorted(set(self.needed) | set(zone_commitments(self.shared, self.choice,
+                                                                         self.id)),
+                                 key=lambda k: (self.index[k[0]], k[1]))
         self.known: dict[tuple[str, int], float] = {}
         self.partner_ready: dict[str, float] = {}
         self.sent_ends: dict[tuple[str, int], float] = {}
@@ -337,7 +387,11 @@ class PlanningAgent:
                 f"(max_rounds={self.params.max_rounds}); schedules still violate commitments "
                 "of other agents — raise max_rounds")
         self.stats["commit_rounds"] = self.commit_round
-        self.local: LocalSchedule = schedule(self.tasks, self.known, self.partner_ready)
+        if self.ev.zoned:
+            self.local: LocalSchedule = schedule_zoned(self.ev, self.choice, self.order, self.id,
+                                                       self.known, self.partner_ready)
+        else:
+            self.local = schedule(self.tasks, self.known, self.partner_ready)
         ends = {k: self.local.end(k) for k in self.needed}
         ready = dict(self.local.ready)
         new_ends = tuple(Commitment(b, ACTIONS[a], e) for (b, a), e in ends.items()
@@ -354,11 +408,15 @@ class PlanningAgent:
             changed = changed or m.changed
             if m.sender == self.id:
                 continue
+            # chain: times only grow over the rounds, keep the latest bound; zones: a
+            # brick can move earlier once a stale booking ahead of it is gone, keep the
+            # latest value (the order is acyclic, so the values settle brick by brick)
+            keep = (lambda old, new: new) if self.ev.zoned else max
             for c in m.ends:
                 key = (c.brick, ACTION_INDEX[c.action])
-                self.known[key] = max(self.known.get(key, 0.0), c.end)
+                self.known[key] = keep(self.known.get(key, 0.0), c.end)
             for r in m.ready:
-                self.partner_ready[r.brick] = max(self.partner_ready.get(r.brick, 0.0), r.time)
+                self.partner_ready[r.brick] = keep(self.partner_ready.get(r.brick, 0.0), r.time)
         if changed:
             self._commit_round()
             return

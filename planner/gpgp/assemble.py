@@ -119,7 +119,10 @@ def assemble_plan(mission: Mission, schedules: list[AgentSchedule],
     """The plan file the agents' schedules form; InputError naming every mismatch."""
     from planner.gpgp.solver import schedule_from_finals
 
-    problem = problem or derive_problem(mission)
+    from planner.solvers import model_of
+
+    lead_variant = next((s.solver.get("variant") for s in schedules), "mortar") or "mortar"
+    problem = problem or derive_problem(mission, model=model_of(lead_variant))
     team = sorted(a.id for a in problem.agents)
     problems: list[FieldProblem] = []
     by_agent: dict[str, AgentSchedule] = {}
@@ -143,11 +146,16 @@ def assemble_plan(mission: Mission, schedules: list[AgentSchedule],
         if _settings(s) != _settings(lead):
             problems.append(FieldProblem("solver", f"planned with {_settings(s)}, but "
                                          f"{lead.agent} with {_settings(lead)}", f"{s.agent}.json"))
+    orders = {tuple(s.info.get("priority_order") or ()) for s in schedules}
+    if len(orders) > 1:
+        problems.append(FieldProblem("info.priority_order", "the agents' schedules were made "
+                                     "under different brick priority orders"))
     if problems:
         raise InputError(problems)
+    priority = list(orders.pop()) or None
     try:
         schedule, _choice, objective = schedule_from_finals(
-            problem, {a: s.tasks for a, s in by_agent.items()})
+            problem, {a: s.tasks for a, s in by_agent.items()}, priority)
     except SolverError as exc:
         raise InputError([FieldProblem("", f"the agents' schedules do not form a plan: {exc}")]) \
             from None
@@ -155,7 +163,7 @@ def assemble_plan(mission: Mission, schedules: list[AgentSchedule],
     finished = max(s.timing.get("finished_unix", 0.0) for s in schedules)
     sent = sum(int(s.transport.get("sent", 0)) for s in schedules)
     solver = {**{k: v for k, v in _settings(lead).items() if v not in (None, {})},
-              **lead.info, "transport": "zenoh", "processes": len(schedules),
+              "model": problem.model, **lead.info, "transport": "zenoh", "processes": len(schedules),
               "messages": sent,
               "bytes": sum(int(s.transport.get("bytes_sent", 0)) for s in schedules),
               "retries": sum(int(s.transport.get("retries", 0)) for s in schedules),

@@ -4,7 +4,10 @@
 and stops early once the timeline has rejoined the old one).  `eft_market` is the
 paper's S (earliest finish in wall order); `auction` is mortar's objective-aware S (each
 brick to the bid with the best marginal F, then single-brick improvement); `moves` and
-`perturb` feed the trade phase.
+`perturb` feed the trade phase.  Under the zone model `Search` also carries a priority
+order and re-times from kept states (no early stop: the calendars differ for good),
+`zone_market` / `list_schedule` are the S that also choose the order, and `order_moves`
+move a brick within it.
 """
 
 from __future__ import annotations
@@ -28,8 +31,9 @@ class Search:
     """Incremental timing of one current allocation and of changes to it."""
 
     def __init__(self, evaluator: Evaluator, choice: Sequence[int], tie_weight: float = 0.0,
-                 balance_weight: float = 0.0):
+                 balance_weight: float = 0.0, order: Sequence[int] | None = None):
         self.ev = evaluator
+        self.order = list(order) if order is not None else None
         self.n = len(choice)
         d_ref = max(evaluator.problem.d_ref, 1e-9)
         self.tie = tie_weight / (evaluator.n_agents * d_ref)
@@ -46,9 +50,14 @@ class Search:
         self.load(choice)
 
     # ---------------------------------------------------------------- full state
-    def load(self, choice: Sequence[int]) -> None:
+    def load(self, choice: Sequence[int], order: Sequence[int] | None = None) -> None:
         self.choice = list(choice)
+        if order is not None:
+            self.order = list(order)
         ev = self.ev
+        if ev.zoned:
+            self._load_zoned()
+            return
         free = [0.0] * ev.n_agents
         self.free_before: list[tuple[float, ...]] = []
         self.ends: list[tuple[float, float, float, float]] = []
@@ -75,6 +84,86 @@ class Search:
         self.load_sq = sum(b * b for b in self.busy)
         self.current = self._scored(self.q, mk, self.c, sum(free), self.load_sq)
 
+    SNAPSHOT = 8                # zone model: keep the state every this many positions
+
+    def _load_zoned(self) -> None:
+        """Zone model: a change can move any brick after it in the priority order (the
+        calendars), none before it; the state (agents free, calendars, makespan so far) is
+        kept every SNAPSHOT positions so that a change re-times from there on."""
+        ev = self.ev
+        order = list(range(self.n)) if self.order is None else self.order
+        self.position = [0] * self.n
+        for p, k in enumerate(order):
+            self.position[k] = p
+        free = [0.0] * ev.n_agents
+        cal = ev.new_calendars()
+        ends: list = [None] * self.n
+        self.snapshots = []
+        mk = 0.0
+        for p, k in enumerate(order):
+            if p % self.SNAPSHOT == 0:
+                self.snapshots.append((tuple(free), cal.copy(), mk))
+            e = ev.advance(k, self.choice[k], free, ends, cal)
+            ends[k] = e
+            if e[3] > mk:
+                mk = e[3]
+        self.ends = ends
+        self.free_after = tuple(free)
+        self.q = sum(ev.option_quality[k][o] for k, o in enumerate(self.choice))
+        self.c = sum(ev.option_cost[k][o] for k, o in enumerate(self.choice))
+        self.makespan = mk
+        self.busy = [0.0] * ev.n_agents
+        for k, o in enumerate(self.choice):
+            for a in ev.option_agents[k][o]:
+                self.busy[a] += self.length[k][o]
+        self.load_sq = sum(b * b for b in self.busy)
+        self.current = self._scored(self.q, self.makespan, self.c, sum(free), self.load_sq)
+
+    def try_reorder(self, order: Sequence[int], p0: int) -> Scored:
+        """F and key of the current allocation in another priority order that agrees with
+        the current one before position p0 (zone model)."""
+        self.evaluations += 1
+        return self._try_zoned({}, order, p0)
+
+    def _try_zoned(self, changes: dict[int, int], order: Sequence[int] | None = None,
+                   p0: int | None = None) -> Scored:
+        ev = self.ev
+        choice = self.choice
+        q, c = self.q, self.c
+        for k, o in changes.items():
+            q += ev.option_quality[k][o] - ev.option_quality[k][choice[k]]
+            c += ev.option_cost[k][o] - ev.option_cost[k][choice[k]]
+        if p0 is None:
+            p0 = min(self.position[k] for k in changes)
+        snap = p0 // self.SNAPSHOT
+        free_t, cal0, mk = self.snapshots[snap]
+        free = list(free_t)
+        cal = cal0.copy()
+        ends = list(self.ends)
+        if order is None:
+            order = range(self.n) if self.order is None else self.order
+        start = snap * self.SNAPSHOT
+        for p in range(start, self.n):
+            k = order[p]
+            e = ev.advance(k, changes.get(k, choice[k]), free, ends, cal)
+            ends[k] = e
+            if e[3] > mk:
+                mk = e[3]
+        self.steps += self.n - start
+        return self._scored(q, mk, c, sum(free), self._load_sq(changes))
+
+    def try_plan(self, choice: Sequence[int], order: Sequence[int] | None) -> Scored:
+        """F and key of another allocation under another priority order (zone model)."""
+        self.evaluations += 1
+        ev = self.ev
+        ends, free = ev.run(choice, order)
+        self.steps += self.n
+        changes = {k: o for k, o in enumerate(choice) if o != self.choice[k]}
+        q = sum(ev.option_quality[k][o] for k, o in enumerate(choice))
+        c = sum(ev.option_cost[k][o] for k, o in enumerate(choice))
+        return self._scored(q, max((e[3] for e in ends), default=0.0), c, sum(free),
+                            self._load_sq(changes))
+
     def _scored(self, q: float, mk: float, c: float, free_sum: float, load_sq: float) -> Scored:
         ev = self.ev
         F = ev.constant + ev.wq * q - ev.wd * mk - ev.wc * c
@@ -100,6 +189,8 @@ class Search:
         """F and key of the current allocation with `changes` (brick index -> option)."""
         self.evaluations += 1
         ev = self.ev
+        if ev.zoned:
+            return self._try_zoned(changes)
         k0 = min(changes)
         last = max(changes)
         free = list(self.free_before[k0])
@@ -156,17 +247,16 @@ def eft_market(ev: Evaluator, allowed: Allowed | None = None,
     ends: list = []
     choice: list[int] = []
     finish: list[dict[int, float]] = []
-    s = Search.__new__(Search)
-    s.ev = ev
+    cal = ev.new_calendars()
     for k in range(len(ev.option_agents)):
         per = {}
         for o in allowed[k]:
             f = list(free)
-            per[o] = s.ev.advance(k, o, f, ends)[3]
+            per[o] = ev.advance(k, o, f, ends, cal, commit=False)[3]
         best = min(allowed[k], key=lambda o: (per[o], o))
         choice.append(best)
         finish.append(per)
-        ends.append(s.ev.advance(k, best, free, ends))
+        ends.append(ev.advance(k, best, free, ends, cal))
     return choice, finish
 
 
@@ -181,13 +271,12 @@ def auction(ev: Evaluator, tie_weight: float = 0.0, improve_passes: int = 1,
     ends: list = []
     choice: list[int] = []
     mk = 0.0
-    s = Search.__new__(Search)
-    s.ev = ev
+    cal = ev.new_calendars()
     for k in range(len(ev.option_agents)):
         best = None
         for o in allowed[k]:
             f = list(free)
-            e = s.ev.advance(k, o, f, ends)
+            e = ev.advance(k, o, f, ends, cal, commit=False)
             bid = ev.wq * ev.option_quality[k][o] - ev.wc * ev.option_cost[k][o] \
                 - ev.wd * (max(mk, e[3]) - mk)
             rank = (-bid, e[3], o)
@@ -195,7 +284,7 @@ def auction(ev: Evaluator, tie_weight: float = 0.0, improve_passes: int = 1,
                 best = (rank, o)
         o = best[1]
         choice.append(o)
-        e = s.ev.advance(k, o, free, ends)
+        e = ev.advance(k, o, free, ends, cal)
         ends.append(e)
         mk = max(mk, e[3])
     search = Search(ev, choice, tie_weight, balance_weight)
@@ -248,6 +337,29 @@ def moves(search: Search, bricks: Iterable[int], window: int) -> list[tuple[str,
     return out
 
 
+def order_moves(search: Search, bricks: Iterable[int], window: int) -> list[tuple]:
+    """Zone model: move a brick up to `window` places earlier or later in the priority
+    order, never past a brick it enables or is enabled by.  Each candidate is ("order",
+    {brick: its option}, (new order, first changed position))."""
+    ev = search.ev
+    order = list(range(search.n)) if search.order is None else list(search.order)
+    preds = [{i for lst in per for i, _a, _d in lst} for per in ev.preds]
+    out = []
+    for k in bricks:
+        p = search.position[k]
+        for q in range(p - 1, max(-1, p - window - 1), -1):      # earlier
+            if order[q] in preds[k]:
+                break
+            new = order[:q] + [k] + order[q:p] + order[p + 1:]
+            out.append(("order", {k: search.choice[k]}, (new, q)))
+        for q in range(p + 1, min(search.n, p + window + 1)):    # later
+            if k in preds[order[q]]:
+                break
+            new = order[:p] + order[p + 1:q + 1] + [k] + order[q + 1:]
+            out.append(("order", {k: search.choice[k]}, (new, p)))
+    return out
+
+
 def _option_of(ev: Evaluator, k: int, agents: tuple[int, ...]) -> int | None:
     for o, a in enumerate(ev.option_agents[k]):
         if a == agents:
@@ -256,14 +368,25 @@ def _option_of(ev: Evaluator, k: int, agents: tuple[int, ...]) -> int | None:
 
 
 def best_moves(search: Search, bricks: Iterable[int], window: int, count: int,
-               eps: float = 1e-9) -> list[tuple[float, str, dict[int, int]]]:
-    """The `count` best improving changes (gain in search key), best first, one per brick."""
+               eps: float = 1e-9, sample: tuple[int, random.Random] | None = None,
+               ) -> list[tuple[float, str, dict[int, int]]]:
+    """The `count` best improving changes (gain in search key), best first, one per brick;
+    `sample` = (size, rng): time only a random sample of that many candidates."""
     base = search.current.key
     found = []
-    for kind, changes in moves(search, bricks, window):
-        gain = search.try_change(changes).key - base
+    bricks = list(bricks)
+    candidates = [(kind, changes, None) for kind, changes in moves(search, bricks, window)]
+    if search.ev.zoned:
+        candidates += order_moves(search, bricks, window)
+    if sample is not None and len(candidates) > sample[0]:
+        candidates = sample[1].sample(candidates, sample[0])
+    for kind, changes, order in candidates:
+        if order is None:
+            gain = search.try_change(changes).key - base
+        else:
+            gain = search.try_reorder(order[0], order[1]).key - base
         if gain > eps:
-            found.append((gain, kind, changes))
+            found.append((gain, kind, changes, order[0] if order else None))
     found.sort(key=lambda g: (-g[0], sorted(g[2].items())))
     out, used = [], set()
     for g in found:
@@ -283,3 +406,76 @@ def perturb(search: Search, rng: random.Random, size: int) -> dict[int, int]:
         others = [o for o in range(len(search.ev.option_agents[k])) if o != search.choice[k]]
         changes[k] = rng.choice(others)
     return changes
+
+
+def list_schedule(ev: Evaluator, allowed: Allowed | None = None, rule: str = "finish",
+                  ) -> tuple[list[int], list[int]]:
+    """Zone model S: a greedy list schedule that also chooses the priority order.  Each
+    step takes, among the bricks whose enabling bricks are already scheduled, the one
+    whose best option (by marginal F, ties to the earlier finish) finishes first, and
+    books it (serial schedule generation, as the Evaluator does).  Returns (allocation,
+    order); ties by brick order, so the result is a pure function of the view."""
+    allowed = _allowed(ev, allowed)
+    n = len(ev.option_agents)
+    waiting = [len({i for lst in ev.preds[k] for i, _a, _d in lst}) for k in range(n)]
+    succ: list[set[int]] = [set() for _ in range(n)]
+    for k in range(n):
+        for lst in ev.preds[k]:
+            for i, _a, _d in lst:
+                succ[i].add(k)
+    ready = [k for k in range(n) if waiting[k] == 0]
+    free = [0.0] * ev.n_agents
+    ends: list = [None] * n
+    cal = ev.new_calendars()
+    choice = [0] * n
+    order: list[int] = []
+    mk = 0.0
+    while ready:
+        best = None
+        for k in ready:
+            mine = None
+            for o in allowed[k]:
+                e = ev.advance(k, o, free, ends, cal, commit=False)
+                bid = ev.wq * ev.option_quality[k][o] - ev.wc * ev.option_cost[k][o] \
+                    - ev.wd * (max(mk, e[3]) - mk)
+                rank = (-bid, e[3], o)
+                if mine is None or rank < mine[0]:
+                    mine = (rank, o)
+            if rule == "finish":
+                key = (mine[0][1], k)
+            elif rule == "start":
+                e = ev.advance(k, mine[1], free, ends, cal, commit=False)
+                key = (e[0], mine[0][1], k)
+            else:
+                key = (mine[0], k)
+            if best is None or key < best[0]:
+                best = (key, None, k, mine[1])
+        _f, _r, k, o = best
+        ends[k] = ev.advance(k, o, free, ends, cal)
+        mk = max(mk, ends[k][3])
+        choice[k] = o
+        order.append(k)
+        ready.remove(k)
+        for j in sorted(succ[k]):
+            waiting[j] -= 1
+            if waiting[j] == 0:
+                ready.append(j)
+        ready.sort()
+    return choice, order
+
+
+def zone_market(ev: Evaluator, tie_weight: float = 0.0, improve_passes: int = 1,
+                allowed: Allowed | None = None, balance_weight: float = 0.0,
+                ) -> tuple[list[int], list[int]]:
+    """Zone model S: the best (by F) of the wall-order auction and the list schedules by
+    earliest finish and by bid, then `improve_passes` single-brick sweeps in its order.
+    Returns (allocation, priority order)."""
+    n = len(ev.option_agents)
+    candidates = [(auction(ev, tie_weight, 0, allowed, balance_weight), list(range(n)))]
+    candidates += [list_schedule(ev, allowed, rule) for rule in ("finish", "bid")]
+    best = max(candidates, key=lambda c: ev.score(c[0], c[1]))     # ties: the first
+    search = Search(ev, best[0], tie_weight, balance_weight, order=best[1])
+    for _ in range(improve_passes):
+        if not sweep(search, allowed=allowed):
+            break
+    return search.choice, list(search.order)

@@ -143,6 +143,8 @@ def plan_agent(problem: Problem, agent_id: str, transport, liveness, params: Gpg
     info = {"protocol": "discovery, assessments, complex and simple redundancy"
                         + (", trade" if agent.trade else "") + ", commitments",
             "r2": agent.r2_mode, "delta": agent.delta, **agent.stats}
+    if agent.order is not None:          # the zone model's brick priority order (agreed)
+        info["priority_order"] = [problem.bricks[k].id for k in agent.order]
     return AgentOutcome(agent_id, transport.session_id, agent.final or (), info,
                         dict(transport.stats), started_unix, finished_unix, t1 - t0, join_s,
                         _cpu() - cpu0, list(transport.refused))

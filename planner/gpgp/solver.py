@@ -21,6 +21,7 @@ from planner.solvers import SolveOptions, SolveResult, SolverError
 from planner.timing import Evaluator
 
 VARIANTS = ("mortar", "paper")
+SUPPORTS_ZONES = True              # the Evaluator and the local scheduler honour zone holds
 TIME_TOL = 1e-6
 
 
@@ -51,7 +52,8 @@ def solve(problem: Problem, options: SolveOptions) -> SolveResult:
         raise SolverError("gpgp: the agents fell silent before finishing: " + "; ".join(
             f"{a.id} in phase {a.phase} waits for {a.waiting_for()}" for a in stuck))
     schedule, choice = _assemble(problem, agents)
-    _verify(problem, evaluator, schedule, choice)
+    order = _order(problem, agents)
+    _verify(problem, evaluator, schedule, choice, order)
     lead = agents[0]
     info = {
         "protocol": "discovery, assessments, complex and simple redundancy"
@@ -65,24 +67,34 @@ def solve(problem: Problem, options: SolveOptions) -> SolveResult:
         "trade_rounds": lead.stats["trade_rounds"],
         "trade_accepted": lead.stats["trade_accepted"],
         "trade_restarts": lead.stats["restarts"],
-        "objective": round(evaluator.score(choice), 12),
+        "objective": round(evaluator.score(choice, order), 12),
     }
     if params.wire:
         info["bytes"] = transport.bytes          # JSON of every message, as a network carries it
+    if order is not None:          # the zone model's priority order the agents agreed on
+        info["priority_order"] = [problem.bricks[k].id for k in order]
     if params.as_dict() != GpgpParams().as_dict():
         info["params"] = {k: v for k, v in params.as_dict().items()
                           if v != getattr(GpgpParams(), k)}
     return SolveResult(schedule, info, transport.log if options.trace else None)
 
 
-def schedule_from_finals(problem: Problem, finals: dict[str, tuple]):
+def schedule_from_finals(problem: Problem, finals: dict[str, tuple],
+                         priority: list[str] | None = None):
     """The verified schedule (and option choice) from each agent's final schedule, e.g. the
-    ones agents in separate processes wrote; SolverError if they do not form the plan."""
+    ones agents in separate processes wrote, under the brick priority order they agreed on
+    (zone model; brick ids); SolverError if they do not form the plan."""
     evaluator = Evaluator(problem)
     agents = [SimpleNamespace(id=a, final=tasks) for a, tasks in sorted(finals.items())]
     schedule, choice = _assemble(problem, agents)
-    _verify(problem, evaluator, schedule, choice)
-    return schedule, choice, round(evaluator.score(choice), 12)
+    order = None
+    if priority is not None:
+        index = {b.id: k for k, b in enumerate(problem.bricks)}
+        if sorted(priority) != sorted(index):
+            raise SolverError("gpgp: the agents' priority order does not list every brick once")
+        order = [index[b] for b in priority]
+    _verify(problem, evaluator, schedule, choice, order)
+    return schedule, choice, round(evaluator.score(choice, order), 12)
 
 
 def _assemble(problem: Problem, agents: list[PlanningAgent]):
@@ -112,8 +124,17 @@ def _assemble(problem: Problem, agents: list[PlanningAgent]):
     return schedule, choice
 
 
-def _verify(problem: Problem, evaluator: Evaluator, schedule, choice) -> None:
-    timeline = evaluator.timeline(choice)
+def _order(problem: Problem, agents: list[PlanningAgent]) -> list[int] | None:
+    """The agents' common priority order (zone model; they must agree on it)."""
+    orders = {tuple(a.order) if a.order is not None else None for a in agents}
+    if len(orders) != 1:
+        raise SolverError("gpgp: internal error: the agents disagree on the brick order")
+    order = orders.pop()
+    return list(order) if order is not None else None
+
+
+def _verify(problem: Problem, evaluator: Evaluator, schedule, choice, order=None) -> None:
+    timeline = evaluator.timeline(choice, order)
     for k, b in enumerate(problem.bricks):
         for a, (x, y) in enumerate(zip(schedule[b.id].starts, timeline.starts[k])):
             if abs(x - y) > 1e-3 + TIME_TOL:
