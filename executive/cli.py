@@ -141,7 +141,7 @@ def refuse_unsafe(plan, mission, configs, file: str) -> bool:
 
 def cmd_run(args: argparse.Namespace) -> int:
     from executive.clock import VehicleClock, WallClock
-    from executive.mission_run import fly_plan
+    from executive.mission_run import SPEDUP_LOSS_FLOOR_WALL_S, fly_plan
     from mortar.paths import AGENTS
     from planner.plan import read_plan
 
@@ -159,7 +159,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         result = fly_plan(plan, configs, clock, Path(args.output),
                           fence_of(mission) if mission else None,
                           heights_of(mission) if mission else None, _say, not args.quiet,
-                          loss_floor_wall_s=0.5 if args.vehicle_clock else 0.0, view=view)
+                          loss_floor_wall_s=SPEDUP_LOSS_FLOOR_WALL_S if args.vehicle_clock else 0.0,
+                          view=view)
         code = _print_run(result)
         if view is not None:
             view.linger(args.view_linger, _say)

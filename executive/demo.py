@@ -10,12 +10,12 @@ from pathlib import Path
 from typing import Callable
 
 from executive.cli import fence_of, heights_of
-from executive.mission_run import RunResult, fly_plan, print_summary
+from executive.mission_run import SPEDUP_LOSS_FLOOR_WALL_S, RunResult, fly_plan, print_summary
 from executive.view.live import open_view
 from executive.view.server import parse_address
 from executive.view.state import scene_of_mission
 
-LOSS_FLOOR_WALL_S = 0.5    # link loss: 3 s of sim time, but at least this much wall time
+LOSS_FLOOR_WALL_S = SPEDUP_LOSS_FLOOR_WALL_S
 
 
 def plan_for(mission, solver: str, say: Callable[[str], None]):

@@ -16,6 +16,9 @@ from mavlink_iface.link import Clock, Link
 from planner.agent_config import AgentConfig
 from planner.plan import Plan
 
+# a sped-up simulation: link loss after the heartbeat timeout of its clock, but never
+# before this many wall seconds (a loaded 2-core machine stalls a sped-up run ~1 s)
+SPEDUP_LOSS_FLOOR_WALL_S = 1.5
 PROGRESS_EVENTS = ("start", "done", "failed", "wait", "armed", "airborne", "landed",
                    "grab", "release")
 
