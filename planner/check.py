@@ -6,7 +6,10 @@ every brick placed exactly once by an allowed option; the four actions of each b
 order with the model's durations; the carry slot (an agent never holds two bricks); every
 enables relation; joint actions simultaneous on all partners; `after` lists that exist,
 are respected and cover every model dependency; targets at the pile and the slot; the
-metrics recomputed.
+metrics recomputed.  Against a live state (planner/state.py) it judges the plan of the
+rest: no placed brick placed again, no brick out of reach (e.g. on a missing support)
+planned, no agent that is out used, no action before its agent's ready time, no pile
+position used that is already empty.
 """
 
 from __future__ import annotations
@@ -18,14 +21,16 @@ from planner.domain import ACTIONS
 from planner.mission import Mission
 from planner.plan import Action, Plan
 from planner.problem import Problem, derive_problem
-from planner.wall import grip_offsets, pile_positions
+from planner.wall import grip_offsets, pile_positions, pile_size
 
 TIME_TOL = 2e-3      # s: plan times are rounded to ms
 POSITION_TOL = 2e-3  # m
 
 
-def check_plan(mission: Mission, plan: Plan) -> list[str]:
-    """Every violation of the model by the plan, one readable line each (empty: valid)."""
+def check_plan(mission: Mission, plan: Plan, state=None) -> list[str]:
+    """Every violation of the model by the plan, one readable line each (empty: valid).
+
+    state: a planner.state.MissionState the plan continues from (None: a fresh mission)."""
     out: list[str] = []
     if plan.mission_sha256 != mission.sha256:
         out.append(f"plan was made for mission sha256 {plan.mission_sha256[:12]}…, this mission "
@@ -37,6 +42,13 @@ def check_plan(mission: Mission, plan: Plan) -> list[str]:
     except Exception as exc:  # noqa: BLE001 - reported as a violation
         out.append(f"criteria: {exc}")
     problem = derive_problem(mission)
+    restricted = None
+    if state is not None:
+        from planner.state import restrict
+
+        restricted = restrict(problem, state, mission)
+        problem = restricted.problem
+        out.extend(_against_state(plan, state, restricted))
     agents = {a.id for a in problem.agents}
     for aid, entry in plan.agents.items():
         if aid not in agents:
@@ -61,7 +73,11 @@ def check_plan(mission: Mission, plan: Plan) -> list[str]:
         by_brick[a.brick][a.agent][a.action] = a
     known = {b.id for b in problem.bricks}
     for bid in by_brick:
-        if bid not in known:
+        if restricted is not None and bid in restricted.placed:
+            out.append(f"brick {bid}: already placed, planned again")
+        elif restricted is not None and bid in restricted.dropped:
+            out.append(f"brick {bid}: out of reach ({restricted.dropped[bid]}), yet planned")
+        elif bid not in known:
             out.append(f"brick {bid}: not in the mission's wall")
 
     chosen: dict[str, int] = {}
@@ -110,7 +126,7 @@ def check_plan(mission: Mission, plan: Plan) -> list[str]:
     out.extend(_carry_slot(actions))
     out.extend(_precedences(problem, by_brick, chosen, index))
     out.extend(_after(actions, index))
-    out.extend(_targets(mission, problem, by_brick, chosen))
+    out.extend(_targets(mission, problem, by_brick, chosen, state))
     out.extend(_metrics(problem, plan, by_brick, chosen))
     return out
 
@@ -190,13 +206,30 @@ def _close(p: tuple[float, ...], q: tuple[float, ...]) -> bool:
     return all(abs(a - b) <= POSITION_TOL for a, b in zip(p, q))
 
 
-def _targets(mission: Mission, problem: Problem, by_brick, chosen) -> list[str]:
+def _against_state(plan: Plan, state, restricted) -> list[str]:
     out = []
-    counts: dict[str, int] = defaultdict(int)
-    for b in problem.bricks:
-        counts[b.colour] += 1
-    piles = {c: pile_positions(mission, c, n) for c, n in counts.items()}
+    ready = restricted.problem.ready
+    for aid, entry in plan.agents.items():
+        st = state.agent(aid)
+        if st is not None and not st.available and entry["actions"]:
+            out.append(f"agent {aid} is out ({st.reason or 'not available'}), yet has actions")
+        for a in entry["actions"]:
+            if a.start_s < ready.get(aid, 0.0) - TIME_TOL:
+                out.append(f"{a.id}: starts at {a.start_s:.3f} s, before {aid} is ready at "
+                           f"{ready[aid]:.3f} s")
+    return out
+
+
+def _targets(mission: Mission, problem: Problem, by_brick, chosen, state=None) -> list[str]:
+    out = []
+    piles = {c: pile_positions(mission, c, pile_size(mission, c))
+             for c in {b.colour for b in problem.bricks}}
     used_picks: dict[str, set[int]] = defaultdict(set)
+    carried = set()
+    if state is not None:
+        carried = {a.carrying for a in state.agents if a.carrying}
+        for colour, idx in state.pile_taken.items():
+            used_picks[colour].update(idx)
     for b in problem.bricks:
         if b.id not in chosen:
             continue
@@ -229,12 +262,14 @@ def _targets(mission: Mission, problem: Problem, by_brick, chosen) -> list[str]:
                            f"the {b.colour} pile")
             elif pick is None:
                 pick = k
+            if b.id in carried:          # already picked up: no pile target to check
+                continue
             if not _close(acts["GP"].target, acts["PU"].target):
                 out.append(f"{acts['GP'].id}: does not go to where {acts['PU'].id} picks")
         if pick is not None:
             if pick in used_picks[b.colour]:
                 out.append(f"brick {b.id}: picks {b.colour} pile brick {pick}, already taken "
-                           "by another brick")
+                           "by another brick" + (" or emptied before" if state else ""))
             used_picks[b.colour].add(pick)
     return out
 

@@ -57,6 +57,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--trace-file", metavar="FILE",
                    help="gpgp: write the full message log (.jsonl: JSON lines, else one JSON list)")
     p.add_argument("--gantt", metavar="FILE", help="write a Gantt chart (.png or .svg)")
+    p.add_argument("--from-state", metavar="STATE", dest="from_state",
+                   help="plan the rest of the mission from a live state file (the executive's "
+                        "state-N.json; docs/state-format.md): placed bricks stay, agents out are "
+                        "left out, unreachable slots are listed")
     p.set_defaults(handler=cmd_plan)
 
     p = sub.add_parser("check", help="check a plan file against its mission",
@@ -202,8 +206,23 @@ def cmd_plan(args: argparse.Namespace) -> int:
         mission = mission.with_criteria(*(crit or (None, None, None)), args.delta)
     options = SolveOptions(variant=args.variant, seed=args.seed, time_limit_s=args.time_limit,
                            params=parse_params(args.param), trace=bool(args.trace or args.trace_file))
+    state = None
+    if args.from_state:
+        from planner.state import check_state, read_state
+
+        try:
+            state = read_state(args.from_state)
+            problems = check_state(mission, state, args.from_state)
+        except InputError as exc:
+            problems = exc.problems
+        if problems:                 # a broken state file is a usage error: exit 2
+            for problem in problems:
+                print(f"error: {problem}", file=sys.stderr)
+            print(f"{len(problems)} problem(s) in the state file; nothing planned",
+                  file=sys.stderr)
+            return 2
     try:
-        plan, result = plan_mission(mission, args.solver, options)
+        plan, result = plan_mission(mission, args.solver, options, state=state)
     except SolverError as exc:
         print(f"error: {args.solver}: {exc}", file=sys.stderr)
         return 1
@@ -218,7 +237,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
             print(f"wrote {len(result.trace)} messages to {args.trace_file}", file=sys.stderr)
     elif args.trace or args.trace_file:
         print(f"note: the {args.solver} solver keeps no message log", file=sys.stderr)
-    violations = check_plan(mission, plan)
+    violations = check_plan(mission, plan, state)
     if violations:
         for v in violations:
             print(f"error: plan check: {v}", file=sys.stderr)
@@ -238,6 +257,13 @@ def cmd_plan(args: argparse.Namespace) -> int:
               f"makespan {m.makespan_s:.1f} s, cost {m.cost:.1f}, F = {m.objective:.4f}, "
               f"planned in {m.planning_time_s * 1000:.1f} ms"
               + (f" -> {args.output}" if args.output else ""))
+        if state is not None:
+            info = plan.solver["from_state"]
+            print(f"from state at t = {state.t_s:.1f} s (plan version {info['plan_version']}): "
+                  f"{len(info['placed'])} placed, {len(plan.bricks)} to build, "
+                  f"{len(info['dropped'])} out of reach")
+            for brick, why in sorted(info["dropped"].items()):
+                print(f"  out of reach: {brick}: {why}")
         status = plan.solver.get("status")
         if status and not plan.solver.get("proven_optimal", True):
             print(f"note: {args.solver} stopped at its time limit ({status}); the plan is the best "

@@ -63,6 +63,7 @@ class Pile:
     position: tuple[float, float]
     heading_deg: float = 0.0
     spacing: float = 0.1  # free space between neighbouring bricks of the pile row
+    spares: int = 0       # bricks beyond the wall's need, for replacing lost ones
 
 
 @dataclass(frozen=True)
@@ -102,6 +103,22 @@ class ZoneSettings:
     wall_section_m: float | None = None   # along-wall length of one wall zone
 
 
+FAILURE_KINDS = ("grasp_missed", "brick_lost", "link_lost", "mode_lost", "vehicle_lost",
+                 "battery_low", "timeout", "command_rejected", "settle_failed", "internal")
+RESPONSES = ("replan", "hold", "land", "safe_stop")
+
+
+@dataclass(frozen=True)
+class Recovery:
+    """What the executive does per failure kind (executive/recovery.py applies it)."""
+
+    gripper_retries: int = 2              # grasp attempts after the first, before escalating
+    responses: tuple[tuple[str, str], ...] = ()   # (kind, response) overriding the defaults
+    overrun_share: float = 0.25           # predicted makespan beyond plan by this share ...
+    overrun_replan: bool = False          # ... triggers a re-plan (off by default)
+    max_replans: int = 20                 # then the safe state
+
+
 @dataclass(frozen=True)
 class Mission:
     name: str
@@ -117,6 +134,7 @@ class Mission:
     timing: Timing
     min_separation_m: float = 1.5         # least distance between any two vehicles' centres
     zones: ZoneSettings = ZoneSettings()
+    recovery: Recovery = Recovery()
 
     def agent(self, agent_id: str) -> AgentConfig:
         for a in self.agents:
@@ -200,9 +218,33 @@ def _piles(r: Reader, problems: list[Problem], file: str) -> dict[str, Pile]:
         p = Reader(value, path, problems, file)
         pos = p.vector("position", 2, required=True)
         piles[colour] = Pile(colour, pos, p.number("heading_deg", 0.0),
-                             p.number("spacing", 0.1, minimum=0.0))
+                             p.number("spacing", 0.1, minimum=0.0),
+                             p.integer("spares", 0, minimum=0, maximum=100))
         p.finish()
     return piles
+
+
+def _recovery(r: Reader) -> Recovery:
+    d = Recovery()
+    responses = []
+    resp = r.mapping("responses")
+    for kind in list(resp.data):
+        if kind not in FAILURE_KINDS:
+            resp.used.add(kind)
+            resp.error(str(kind), f"unknown failure kind (expected one of: "
+                                  f"{', '.join(FAILURE_KINDS)})")
+            continue
+        responses.append((kind, resp.string(kind, choices=RESPONSES)))
+    resp.finish()
+    out = Recovery(r.integer("gripper_retries", d.gripper_retries, minimum=0, maximum=10),
+                   tuple(responses),
+                   r.number("overrun_share", d.overrun_share, positive=True),
+                   bool(r.raw("overrun_replan", False)),
+                   r.integer("max_replans", d.max_replans, minimum=0))
+    if not isinstance(r.data.get("overrun_replan", False), bool):
+        r.error("overrun_replan", "expected true or false")
+    r.finish()
+    return out
 
 
 def _layers(r: Reader) -> tuple[tuple[str, ...], ...]:
@@ -290,7 +332,7 @@ def _check_geometry(m: Mission, problems: list[Problem], file: str) -> None:
         return
     for colour, pile in m.piles.items():
         count = sum(layer.count(colour) for layer in m.wall.layers)
-        for k, (x, y, _z) in enumerate(geometry.pile_positions(m, colour, max(count, 1))):
+        for k, (x, y, _z) in enumerate(geometry.pile_positions(m, colour, max(geometry.pile_size(m, colour), 1))):
             if not arena.contains(x, y):
                 problems.append(Problem(join("piles", colour), f"pile brick {k} at ({x:.2f}, {y:.2f}) "
                                         "lies outside the arena", file))
@@ -411,12 +453,13 @@ def parse_mission(data: object, path: Path, text: bytes) -> Mission:
                          None if section is None else
                          z.number("wall_section_m", None, positive=True))
     z.finish()
+    recovery = _recovery(r.mapping("recovery"))
     r.finish()
 
     mission = Mission(name=name, path=file, sha256=hashlib.sha256(text).hexdigest(),
                       origin=origin, arena=arena, bricks=bricks, piles=piles, wall=wall,
                       agents=agents, criteria=criteria, timing=timing,
-                      min_separation_m=min_sep, zones=zones)
+                      min_separation_m=min_sep, zones=zones, recovery=recovery)
     structural = ("format", "arena", "bricks", "piles", "wall")
     broken = any(p.path.split(".")[0].split("[")[0] in structural or not p.path for p in problems)
     if not broken and all(math.isfinite(v) for v in (*wall.origin, *xs, *ys)):

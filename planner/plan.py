@@ -20,7 +20,7 @@ from planner.domain import ACTIONS
 from planner.fields import InputError, Problem as FieldProblem
 from planner.mission import Mission
 from planner.problem import Problem
-from planner.wall import grip_offsets, pile_positions
+from planner.wall import grip_offsets, pile_positions, pile_size
 
 FORMAT = "mortar-plan/1"
 
@@ -88,15 +88,23 @@ def _r(x: float) -> float:
     return round(float(x), 3)
 
 
-def pick_order(problem: Problem, schedule: Schedule) -> dict[str, int]:
-    """Which pile position each brick is taken from: bricks of a colour in order of pickup."""
+def pick_order(problem: Problem, schedule: Schedule, taken: dict | None = None,
+               carried: frozenset = frozenset()) -> dict[str, int]:
+    """Which pile position each brick is taken from: bricks of a colour in order of pickup,
+    skipping positions already emptied (`taken`: colour -> indices, from a live state) and
+    bricks already carried (they need no pick; given -1)."""
     out = {}
     by_colour: dict[str, list] = {}
     for b in problem.bricks:
+        if b.id in carried:
+            out[b.id] = -1
+            continue
         s = schedule[b.id]
         by_colour.setdefault(b.colour, []).append((s.starts[1], b.order, b.id))
-    for items in by_colour.values():
-        for k, (_t, _o, bid) in enumerate(sorted(items)):
+    for colour, items in by_colour.items():
+        skip = set((taken or {}).get(colour, ()))
+        free = (k for k in range(len(items) + len(skip)) if k not in skip)
+        for (_t, _o, bid), k in zip(sorted(items), free):
             out[bid] = k
     return out
 
@@ -108,13 +116,15 @@ def _offset(point: tuple[float, float, float], heading_deg: float, along: float,
 
 
 def build_plan(mission: Mission, problem: Problem, schedule: Schedule, solver: dict[str, Any],
-               planning_time_s: float) -> Plan:
-    """Turn a schedule into a plan with targets, partners and `after` dependencies."""
-    picks = pick_order(problem, schedule)
-    counts: dict[str, int] = {}
-    for b in problem.bricks:
-        counts[b.colour] = counts.get(b.colour, 0) + 1
-    piles = {c: pile_positions(mission, c, n) for c, n in counts.items()}
+               planning_time_s: float, state=None) -> Plan:
+    """Turn a schedule into a plan with targets, partners and `after` dependencies.
+
+    state: a planner.state.MissionState the plan continues from (pile positions already
+    emptied are skipped; carried bricks need no pick)."""
+    carried = frozenset(a.carrying for a in state.agents if a.carrying) if state else frozenset()
+    picks = pick_order(problem, schedule, state.pile_taken if state else None, carried)
+    piles = {c: pile_positions(mission, c, pile_size(mission, c))
+             for c in {b.colour for b in problem.bricks}}
 
     per_agent: dict[str, list[tuple[float, int, int, str, str]]] = {a.id: [] for a in problem.agents}
     for b in problem.bricks:
@@ -141,7 +151,7 @@ def build_plan(mission: Mission, problem: Problem, schedule: Schedule, solver: d
         cost += option.cost
         makespan = max(makespan, s.starts[3] + option.durations[3])
         pile = mission.piles[b.colour]
-        pick = piles[b.colour][picks[b.id]]
+        pick = piles[b.colour][max(0, picks[b.id])]
         geometry = b.geometry
         offsets = grip_offsets(geometry.length, len(option.agents))
         bricks_out[b.id] = {"colour": b.colour, "agents": list(option.agents),

@@ -8,7 +8,7 @@ capacity from its resource.  Geometry (slots, piles) comes from the mission.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from itertools import combinations
 
 from planner import domain
@@ -75,6 +75,7 @@ class Problem:
     precedences: tuple[Precedence, ...]
     carry_capacity: dict[str, int]
     criteria: Criteria
+    ready: dict[str, float] = field(default_factory=dict)   # agent -> earliest start (state)
 
     @property
     def q_max(self) -> float:

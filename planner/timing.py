@@ -52,6 +52,7 @@ class Evaluator:
         self.option_quality = [[o.quality for o in b.options] for b in problem.bricks]
         self.option_cost = [[o.cost for o in b.options] for b in problem.bricks]
         self.n_agents = len(problem.agents)
+        self.ready = [float(problem.ready.get(a.id, 0.0)) for a in problem.agents]
         norm = problem.normalisers
         c = problem.criteria
         self.wq = c.alpha / norm.q_max if norm.q_max > 0 else 0.0
@@ -61,11 +62,15 @@ class Evaluator:
 
     def ends(self, choice: Sequence[int]) -> list[tuple[float, float, float, float]]:
         """End times of every brick's actions (the hot loop of every heuristic)."""
-        free = [0.0] * self.n_agents
+        free = self.start_free()
         ends: list[tuple[float, float, float, float]] = []
         for k, o in enumerate(choice):
             ends.append(self.advance(k, o, free, ends))
         return ends
+
+    def start_free(self) -> list[float]:
+        """When each agent is first free: its ready time (0 for a fresh mission)."""
+        return list(self.ready)
 
     def advance(self, k: int, o: int, free: list[float],
                 ends: Sequence[tuple[float, float, float, float]]

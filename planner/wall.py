@@ -117,3 +117,9 @@ def grip_offsets(length: float, carriers: int) -> list[float]:
 
 def horizontal_distance(a: tuple[float, ...], b: tuple[float, ...]) -> float:
     return math.hypot(a[0] - b[0], a[1] - b[1])
+
+
+def pile_size(mission: Mission, colour: str) -> int:
+    """Bricks stocked in a pile: what the wall needs plus the pile's spares."""
+    pile = mission.piles.get(colour)
+    return brick_counts(mission).get(colour, 0) + (pile.spares if pile else 0)

@@ -23,7 +23,7 @@ import math
 from dataclasses import dataclass
 
 from planner.mission import Mission
-from planner.wall import grip_offsets, pile_positions, wall_bricks
+from planner.wall import grip_offsets, pile_positions, pile_size, wall_bricks
 
 Point = tuple[float, float]
 
@@ -176,7 +176,7 @@ def build_zones(mission: Mission) -> ZoneModel:
         bt = mission.bricks[colour]
         points = [body_points(mission, colour, _offset(centre, pile.heading_deg, off),
                               pile.heading_deg)
-                  for centre in pile_positions(mission, colour, counts[colour])
+                  for centre in pile_positions(mission, colour, pile_size(mission, colour))
                   for off in grip_offsets(bt.length, bt.carriers)]
         shape = _shape(points, margin, pile.position)
         zones.append(Zone(f"pile:{colour}", "pile", shape,

@@ -117,7 +117,8 @@ class World:
         self.min_separation: float | None = None
         self.pair_min: dict[str, float] = {}
         self.events: list[tuple[float, str, str]] = []   # (t, kind, text)
-        for colour, count in sorted(geometry.brick_counts(mission).items()):
+        for colour in sorted(geometry.brick_counts(mission)):
+            count = geometry.pile_size(mission, colour)       # the wall's need + spares
             bt = mission.bricks[colour]
             yaw = math.radians(mission.piles[colour].heading_deg)
             for k, c in enumerate(geometry.pile_positions(mission, colour, count)):

@@ -86,7 +86,8 @@ class PlanningAgent:
     # ------------------------------------------------------------------ plumbing
     def start(self) -> None:
         self.phase = "discovery"
-        self._broadcast(Hello(self.id, self.view.agent_type, self.view.carry_capacity))
+        self._broadcast(Hello(self.id, self.view.agent_type, self.view.carry_capacity,
+                              self.view.ready_s))
         self._advance()
 
     def handle(self, message: Message) -> None:
@@ -152,6 +153,7 @@ class PlanningAgent:
     def _on_hellos(self, hellos: list[Message]) -> None:
         self.agents = tuple(AgentInfo(h.sender, h.agent_type) for h in hellos)
         self.capacity = {h.sender: h.carry_capacity for h in hellos}
+        self.ready = {h.sender: h.ready_s for h in hellos if h.ready_s}
         self.phase = "assessment"
         self._broadcast(Assessment(self.id, self.view.tasks))
 
@@ -159,7 +161,8 @@ class PlanningAgent:
     def _on_assessments(self, messages: list[Message]) -> None:
         tasks = [t for m in messages for t in m.tasks]
         self.shared: Problem = shared_problem(self.view.agent + "-view", self.agents,
-                                              self.capacity, self.view.criteria, tasks)
+                                              self.capacity, self.view.criteria, tasks,
+                                              self.ready)
         self.index = {b.id: k for k, b in enumerate(self.shared.bricks)}
         self.ev = Evaluator(self.shared)
         self.allowed: list[list[int]] = [list(range(len(b.options))) for b in self.shared.bricks]
@@ -337,7 +340,8 @@ class PlanningAgent:
                 f"(max_rounds={self.params.max_rounds}); schedules still violate commitments "
                 "of other agents — raise max_rounds")
         self.stats["commit_rounds"] = self.commit_round
-        self.local: LocalSchedule = schedule(self.tasks, self.known, self.partner_ready)
+        self.local: LocalSchedule = schedule(self.tasks, self.known, self.partner_ready,
+                                               self.ready.get(self.id, 0.0))
         ends = {k: self.local.end(k) for k in self.needed}
         ready = dict(self.local.ready)
         new_ends = tuple(Commitment(b, ACTIONS[a], e) for (b, a), e in ends.items()

@@ -49,7 +49,7 @@ class Search:
     def load(self, choice: Sequence[int]) -> None:
         self.choice = list(choice)
         ev = self.ev
-        free = [0.0] * ev.n_agents
+        free = ev.start_free()
         self.free_before: list[tuple[float, ...]] = []
         self.ends: list[tuple[float, float, float, float]] = []
         self.max_before: list[float] = []
@@ -152,7 +152,7 @@ def eft_market(ev: Evaluator, allowed: Allowed | None = None,
     Returns the allocation and, per brick, the finish time each allowed option would
     have had (given the bricks before it)."""
     allowed = _allowed(ev, allowed)
-    free = [0.0] * ev.n_agents
+    free = ev.start_free()
     ends: list = []
     choice: list[int] = []
     finish: list[dict[int, float]] = []
@@ -177,7 +177,7 @@ def auction(ev: Evaluator, tie_weight: float = 0.0, improve_passes: int = 1,
     finish; then `improve_passes` sweeps of single-brick F-improving changes (among the
     allowed options)."""
     allowed = _allowed(ev, allowed)
-    free = [0.0] * ev.n_agents
+    free = ev.start_free()
     ends: list = []
     choice: list[int] = []
     mk = 0.0

@@ -129,6 +129,7 @@ class Hello(Message):
     phase: ClassVar[str] = "discovery"
     agent_type: str = ""
     carry_capacity: int = 1
+    ready_s: float = 0.0                        # re-planning: when the agent can start
 
 
 @dataclass(frozen=True)

@@ -59,13 +59,14 @@ def local_tasks(shared: Problem, choice: Sequence[int], me: str) -> list[LocalTa
 
 
 def schedule(tasks: Sequence[LocalTask], known: Mapping[Key, float],
-             partner_ready: Mapping[str, float]) -> LocalSchedule:
+             partner_ready: Mapping[str, float], start: float = 0.0) -> LocalSchedule:
     """Earliest start of every action given other agents' commitments (`known`: end of
-    (brick, action)) and the partners' ready times of joint bricks (unknown: 0)."""
+    (brick, action)) and the partners' ready times of joint bricks (unknown: 0); the agent
+    is free from `start` (its ready time when re-planning from a state)."""
     starts: dict[str, tuple[float, float, float, float]] = {}
     ends: dict[str, tuple[float, float, float, float]] = {}
     ready: dict[str, float] = {}
-    free = 0.0
+    free = start
     for task in tasks:
         t = free
         if task.joint:

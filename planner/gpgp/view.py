@@ -25,6 +25,7 @@ class AgentView:
     team: tuple[str, ...]                 # ids of the team members (the mission's roster)
     criteria: Criteria
     tasks: tuple[TaskAssessment, ...]     # bricks it can take part in, its options only
+    ready_s: float = 0.0                  # re-planning from a state: its earliest start
 
 
 def _assess(o: Option) -> OptionAssessment:
@@ -43,11 +44,13 @@ def subjective_view(problem: Problem, agent: str) -> AgentView:
                     for p in problem.precedences if b.id in (p.frm[0], p.to[0]))
         tasks.append(TaskAssessment(b.id, b.order, b.colour, mine, rel))
     return AgentView(agent, types[agent], problem.carry_capacity.get(agent, 1),
-                     tuple(a.id for a in problem.agents), problem.criteria, tuple(tasks))
+                     tuple(a.id for a in problem.agents), problem.criteria, tuple(tasks),
+                     float(problem.ready.get(agent, 0.0)))
 
 
 def shared_problem(name: str, agents: Iterable[AgentInfo], capacity: dict[str, int],
-                   criteria: Criteria, tasks: Iterable[TaskAssessment]) -> Problem:
+                   criteria: Criteria, tasks: Iterable[TaskAssessment],
+                   ready: dict[str, float] | None = None) -> Problem:
     """The flat problem as the union of everyone's assessments (deterministic order)."""
     options: dict[str, dict[tuple[str, ...], OptionAssessment]] = {}
     info: dict[str, TaskAssessment] = {}
@@ -74,4 +77,4 @@ def shared_problem(name: str, agents: Iterable[AgentInfo], capacity: dict[str, i
                                                                   r.delay, r.kind))
                         if r.frm_brick in order and r.to_brick in order)
     return Problem(name, "", tuple(sorted(agents, key=lambda a: a.id)), tuple(bricks),
-                   precedences, dict(capacity), criteria)
+                   precedences, dict(capacity), criteria, dict(ready or {}))

@@ -56,12 +56,29 @@ def solve(problem: Problem, name: str, options: SolveOptions = SolveOptions()) -
 
 def plan_mission(mission: Mission, name: str = "gpgp",
                  options: SolveOptions = SolveOptions(),
-                 problem: Problem | None = None) -> tuple[Plan, SolveResult]:
-    """Solve a mission with one engine and return the plan (and the raw result)."""
+                 problem: Problem | None = None, state=None) -> tuple[Plan, SolveResult]:
+    """Solve a mission with one engine and return the plan (and the raw result).
+
+    state: a planner.state.MissionState to plan the rest of the mission from; the same
+    engine then solves `restrict(problem, state)` (gpgp: the surviving agents' planning
+    agents re-coordinate with the same messages).  The plan's solver block says which
+    bricks are out of reach and why ("dropped"), and which were placed already."""
     problem = problem or derive_problem(mission)
+    extra: dict[str, Any] = {}
+    if state is not None:
+        from planner.state import restrict
+
+        r = restrict(problem, state, mission)
+        problem = r.problem
+        extra = {"from_state": {"t_s": state.t_s, "plan_version": state.plan_version + 1,
+                                "placed": list(r.placed), "dropped": dict(r.dropped)}}
     module = engine(name)             # imported before the clock starts: time the solve only
     started = time.perf_counter()
-    result = module.solve(problem, options)
+    if problem.bricks:
+        result = module.solve(problem, options)
+    else:                             # nothing left to plan (all placed or out of reach)
+        result = SolveResult({}, {"note": "nothing left to plan"})
     elapsed = time.perf_counter() - started
-    solver = {"name": name, "variant": options.variant, "seed": options.seed, **result.info}
-    return build_plan(mission, problem, result.schedule, solver, elapsed), result
+    solver = {"name": name, "variant": options.variant, "seed": options.seed, **result.info,
+              **extra}
+    return build_plan(mission, problem, result.schedule, solver, elapsed, state), result

@@ -52,6 +52,7 @@ class STN:
     out: dict[Node, list[tuple[Node, float]]] = field(default_factory=dict)
     into: dict[Node, list[tuple[Node, float]]] = field(default_factory=dict)
     t: dict[Node, float] = field(default_factory=dict)
+    floor: dict[Node, float] = field(default_factory=dict)   # t_v >= floor (ready times)
 
     def add_node(self, n: Node, value: float = 0.0) -> None:
         self.out.setdefault(n, [])
@@ -67,7 +68,7 @@ class STN:
 
     def earliest(self) -> dict[Node, float] | None:
         """Earliest times by Bellman–Ford (queue based); None if a positive cycle exists."""
-        t = {n: 0.0 for n in self.out}
+        t = {n: self.floor.get(n, 0.0) for n in self.out}
         queue = deque(t)
         queued = set(t)
         count = {n: 0 for n in t}
@@ -169,6 +170,7 @@ class Auction:
         for agent, pos in zip(opt.agents, positions):
             if only is not None and agent != only:
                 continue
+            lower[0] = max(lower[0], self.problem.ready.get(agent, 0.0))
             seq = self.sequences[agent]
             if pos > 0:
                 prev = self.node(seq[pos - 1], END)
@@ -258,6 +260,9 @@ class Auction:
         stn = self.stn
         for k in range(END + 1):
             stn.add_node(self.node(ins.brick, k), ins.starts[k])
+        ready = max((self.problem.ready.get(a, 0.0) for a in opt.agents), default=0.0)
+        if ready:
+            stn.floor[self.node(ins.brick, 0)] = ready
         for k in range(END):
             stn.add(self.node(ins.brick, k), self.node(ins.brick, k + 1), opt.durations[k])
         for src, k, w in self.entries(ins.brick):

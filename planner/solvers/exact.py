@@ -88,7 +88,8 @@ def scaling(problem: Problem) -> Scaling:
 def horizon_ms(problem: Problem) -> int:
     """A makespan no optimal plan exceeds: every brick one after another, slowest option."""
     total = sum(max(sum(ms(d) for d in o.durations) for o in b.options) for b in problem.bricks)
-    return total + sum(ms(max(p.delay, 0.0)) for p in problem.precedences) + 1
+    return (total + sum(ms(max(p.delay, 0.0)) for p in problem.precedences)
+            + ms(max(problem.ready.values(), default=0.0)) + 1)
 
 
 @dataclass
@@ -136,6 +137,8 @@ def build_model(problem: Problem) -> Model:
                 m.add(lit == sum(lits))
             per_agent[agent].append(
                 m.new_optional_interval_var(s[0], size, end, lit, f"slot[{b.id},{agent}]"))
+            if problem.ready.get(agent):                 # re-planning: not before its ready time
+                m.add(s[0] >= ms(problem.ready[agent])).only_enforce_if(lit)
         xs.append(x)
         starts.append(s)
         dur_expr.append(durs)
@@ -209,6 +212,8 @@ def solve(problem: Problem, options: SolveOptions) -> SolveResult:
     limit = DEFAULT_TIME_LIMIT_S if options.time_limit_s is None else float(options.time_limit_s)
     params = options.params
     workers = int(params.get("num_workers", 2))
+    if not problem.bricks:
+        return SolveResult({}, {"status": "OPTIMAL", "proven_optimal": True, "note": "nothing to plan"})
     empty = [b.id for b in problem.bricks if not b.options]
     if empty:
         raise SolverError(f"exact: no agent of the team can place brick(s) {', '.join(empty)}; "
