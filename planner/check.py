@@ -254,6 +254,8 @@ def _targets(mission: Mission, problem: Problem, by_brick, chosen, state=None) -
                 if not _close(acts[x].target, slot):
                     out.append(f"{acts[x].id}: target {list(acts[x].target)} is not the slot "
                                f"grip point {[round(v, 3) for v in slot]}")
+            if b.id in carried:          # already picked up: no pile target to check
+                continue
             centre = (acts["PU"].target[0] - off * math.cos(pile_heading),
                       acts["PU"].target[1] - off * math.sin(pile_heading), acts["PU"].target[2])
             k = next((i for i, p in enumerate(piles[b.colour]) if _close(p, centre)), None)
@@ -262,8 +264,6 @@ def _targets(mission: Mission, problem: Problem, by_brick, chosen, state=None) -
                            f"the {b.colour} pile")
             elif pick is None:
                 pick = k
-            if b.id in carried:          # already picked up: no pile target to check
-                continue
             if not _close(acts["GP"].target, acts["PU"].target):
                 out.append(f"{acts['GP'].id}: does not go to where {acts['PU'].id} picks")
         if pick is not None:
