@@ -46,6 +46,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "config's)")
     d.add_argument("--solver", default="gpgp", help="planner engine (default gpgp)")
     d.add_argument("--quiet", action="store_true", help="no progress lines")
+    d.add_argument("--faults", default=None, metavar="FILE",
+                   help="fault settings for the mock (the same YAML as `mortar sitl --faults`)")
+    d.add_argument("--no-replan", action="store_true",
+                   help="no recovery: the first failure ends in the safe state (as before)")
     d.set_defaults(handler=cmd_demo)
 
 
@@ -126,4 +130,4 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
     return run_demo(args.mission, Path(args.output), speedup=args.speedup,
                     flavour=args.flavour, solver=args.solver, progress=not args.quiet,
-                    say=_say)
+                    say=_say, faults_file=args.faults, replan=not args.no_replan)

@@ -33,13 +33,15 @@ def plan_for(mission, solver: str, say: Callable[[str], None]):
 def fly_in_mock(mission, plan, out_dir: Path | None, speedup: float = 5.0,
                 flavour: str | None = None, faults=None, progress: bool = True,
                 say: Callable[[str], None] = print, configs: dict | None = None,
-                unreachable: tuple[str, ...] = ()) -> RunResult:
+                unreachable: tuple[str, ...] = (), replan: str | None = None) -> RunResult:
     """Fly `plan` in a fresh in-process Simulation of `mission`; returns the run result.
 
     The simulated vehicles take free UDP ports (so runs never collide with anything else on
     the machine) and the executive's configs are pointed at them.  configs: the executive's
     agent configs (default: the mission's); unreachable: agents whose link is pointed at a
-    port nobody answers on (a vehicle that is off)."""
+    port nobody answers on (a vehicle that is off); replan: a solver name to answer
+    failures with the mission's recovery policy and re-plans (None: the first failure ends
+    in the safe state)."""
     from sitl_mock import Simulation
     from sitl_mock.link import unused_udp_port
 
@@ -56,24 +58,59 @@ def fly_in_mock(mission, plan, out_dir: Path | None, speedup: float = 5.0,
 
         def report() -> dict:
             return sim.world_report().to_dict()
+        replanner = None
+        if replan:
+            from executive.replan import Replanner
+            replanner = Replanner(mission, replan, out_dir=out_dir)
         return fly_plan(plan, configs, sim.clock, out_dir, fence_of(mission), heights_of(mission),
-                        say, progress, report, loss_floor_wall_s=LOSS_FLOOR_WALL_S)
+                        say, progress, report, loss_floor_wall_s=LOSS_FLOOR_WALL_S,
+                        replanner=replanner, recovery=mission.recovery if replan else None)
+
+
+def wall_verdict(summary) -> tuple[bool, bool]:
+    """(complete and right, right as far as built) from the world report: every slot built
+    within tolerance and in support order, no brick resting outside a slot.  A brick lying
+    dropped on the ground does not make a wall wrong (it is reported)."""
+    wall = summary.wall or {}
+    slots = wall.get("slots", [])
+    tol = wall.get("tolerance_m", 0.05)
+    built = [x for x in slots if x.get("placed")]
+    right = not wall.get("extra") and all(
+        x["error_m"] is not None and x["error_m"] <= tol and x["support_order_ok"]
+        and (x.get("yaw_error_deg") or 0.0) <= 10.0 for x in built)
+    return right and len(built) == len(slots) and bool(slots), right
 
 
 def run_demo(mission_path: str | None, out_dir: Path, speedup: float = 5.0,
              flavour: str | None = None, solver: str = "gpgp", progress: bool = True,
-             say: Callable[[str], None] = print) -> int:
+             say: Callable[[str], None] = print, faults_file: str | None = None,
+             replan: bool = True) -> int:
+    """Exit code: 0 the wall is complete and right; 3 it is the best the faults still
+    allowed (what is missing is out of reach, with the reason); 1 the run failed; 2 bad
+    input or not started."""
     from mortar.paths import DEFAULT_MISSION
     from planner.mission import load_mission
     from planner.plan import write_plan
 
     started = time.monotonic()
     mission = load_mission(mission_path or DEFAULT_MISSION)
+    faults = None
+    if faults_file:
+        from sitl_mock.faults import Faults
+        try:
+            faults = Faults.from_yaml(faults_file)
+        except (OSError, ValueError, TypeError) as exc:
+            say(f"demo failed: faults file {faults_file}: {exc}")
+            return 2
+        except Exception as exc:  # noqa: BLE001 - a YAML error: one clear line, no traceback
+            say(f"demo failed: faults file {faults_file}: {str(exc).splitlines()[0]}")
+            return 2
     plan = plan_for(mission, solver, say)
     out_dir.mkdir(parents=True, exist_ok=True)
     write_plan(plan, out_dir / "plan.json")
     say(f"starting the SITL mock ({flavour or 'per-config'} flavour) at {speedup:g}x speed-up")
-    result = fly_in_mock(mission, plan, out_dir, speedup, flavour, progress=progress, say=say)
+    result = fly_in_mock(mission, plan, out_dir, speedup, flavour, faults=faults,
+                         progress=progress, say=say, replan=solver if replan else None)
     wall_s = time.monotonic() - started
     if result.refused:
         say(f"demo failed: not started — {result.refused}")
@@ -88,9 +125,14 @@ def run_demo(mission_path: str | None, out_dir: Path, speedup: float = 5.0,
     for name, path in sorted(result.files.items()):
         say(f"{name}: {path}")
     say(f"plan: {out_dir / 'plan.json'}")
-    if result.ok:
+    complete, right = wall_verdict(summary)
+    if complete and not summary.failure:
         say("demo OK: the wall is right")
         return 0
-    say("demo FAILED: the wall is not right" if summary.wall and not summary.wall.get("ok")
-        else "demo FAILED")
+    if right and summary.best_allowed and summary.wall:
+        missing = sorted(set(summary.slots) - set(summary.bricks_placed))
+        say(f"demo: the best the faults allowed — {len(missing)} slot(s) missing: " + "; ".join(
+            f"{b} ({summary.out_of_reach.get(b, '?')})" for b in missing))
+        return 3
+    say("demo FAILED: the wall is not right" if summary.wall and not right else "demo FAILED")
     return 1

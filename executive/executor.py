@@ -1,6 +1,11 @@
-"""Runs a plan: one runner per agent, all ticked from this loop at their setpoint rates;
-the first failure (or Ctrl-C) stops every runner and brings every vehicle to a safe
-state — hold, then land — and says so."""
+"""Runs a plan: one runner per agent, all ticked from this loop at their setpoint rates.
+
+A failure goes to the recovery policy (executive/recovery.py) when the execution has a
+re-planner: a missed grasp or a lost brick, a lost vehicle, a timeout... are answered by a
+re-plan from the live state among the vehicles still in (executive/replan.py) while the
+others hover; what the policy cannot recover (or any failure without a re-planner, or
+Ctrl-C) stops every runner and brings every vehicle to a safe state — hold, then land —
+and says so."""
 
 from __future__ import annotations
 
@@ -31,6 +36,11 @@ class Outcome:
     duration_s: float = 0.0                 # plan clock at the end
     cpu_s: float = 0.0                      # CPU of the tick loop and the link threads
     wall_s: float = 0.0                     # wall seconds the execution took
+    replans: list = field(default_factory=list)          # executive.replan.Replan, in order
+    versions: list = field(default_factory=list)         # (plan clock, Plan) per version
+    out: dict[str, str] = field(default_factory=dict)    # vehicles out of the team: why
+    out_of_reach: dict[str, str] = field(default_factory=dict)  # bricks given up: why
+    recovered: list[str] = field(default_factory=list)   # failures recovered from
 
 
 def build_runners(plan: Plan, configs: dict[str, AgentConfig], links: dict[str, Link],
@@ -46,7 +56,8 @@ def build_runners(plan: Plan, configs: dict[str, AgentConfig], links: dict[str, 
 class Executive:
     def __init__(self, plan: Plan, configs: dict[str, AgentConfig], links: dict[str, Link],
                  clock: Clock, log: ExecLog, brick_heights: dict[str, float] | None = None,
-                 say: Callable[[str], None] = lambda s: None, runner_factory=None):
+                 say: Callable[[str], None] = lambda s: None, runner_factory=None,
+                 replanner=None, recovery=None):
         self.plan = plan
         self.clock = clock
         self.links = links
@@ -55,6 +66,11 @@ class Executive:
         self.ctx = Context(Board(), log, configs, dict(brick_heights or {}))
         self.runners = (runner_factory or build_runners)(plan, configs, links, self.ctx)
         self.stop_requested = ""
+        self.ctx.recovery = recovery
+        self.recover = None
+        if replanner is not None and recovery is not None:
+            from executive.replan import Recoverer
+            self.recover = Recoverer(self, replanner, recovery)
 
     def run(self) -> Outcome:
         cpu0, wall0 = time.thread_time(), time.monotonic()
@@ -82,10 +98,12 @@ class Executive:
                         r.tick(now)
                     except ActionFailed as exc:
                         failure = exc
-                        break
                     except Exception as exc:  # noqa: BLE001 - any fault must end in a safe state
                         failure = ActionFailed(r.id, r.current.id if r.current else "",
-                                               f"internal error: {exc!r}")
+                                               f"internal error: {exc!r}", "internal")
+                    if failure is not None and self.recover is not None:
+                        failure = self.recover.on_failure(r, failure, now - t0)
+                    if failure is not None:
                         break
                     late = now - r.next_tick
                     r.next_tick += r.period
@@ -94,7 +112,11 @@ class Executive:
                         if late > STALL_PERIODS * r.period:
                             self.log.add(now - t0, r.id, "", "stall",
                                          None, f"setpoint tick {late:.2f} s late")
-                if failure or self.stop_requested or all(r.done for r in self.runners):
+                if failure is None and self.recover is not None:
+                    failure = self.recover.step(clock.now() - t0)
+                if failure or self.stop_requested or (
+                        all(r.done for r in self.runners)
+                        and (self.recover is None or self.recover.idle)):
                     break
                 pending = [r.next_tick for r in self.runners if not r.done]
                 wait = min(pending) - clock.now()
@@ -104,7 +126,7 @@ class Executive:
             self.stop_requested = "interrupted (Ctrl-C)"
         end_t = clock.now() - t0
         if failure is None and not self.stop_requested:
-            return Outcome(True, duration_s=end_t)
+            return self._outcome(Outcome(True, duration_s=end_t))
         reason = str(failure) if failure else self.stop_requested
         agent = failure.agent if failure else ""
         if failure:
@@ -115,7 +137,14 @@ class Executive:
         lines = safe_state(self.runners, clock, self.log, t0)
         for line in lines:
             self.say("  " + line)
-        return Outcome(False, reason, agent, lines, end_t)
+        return self._outcome(Outcome(False, reason, agent, lines, end_t))
+
+    def _outcome(self, out: Outcome) -> Outcome:
+        if self.recover is not None:
+            self.recover.fill(out)
+        else:
+            out.versions = [(0.0, self.plan)]
+        return out
 
 
 def safe_state(runners: list[Runner], clock: Clock, log: ExecLog, t0: float) -> list[str]:

@@ -17,7 +17,7 @@ from planner.agent_config import AgentConfig
 from planner.plan import Plan
 
 PROGRESS_EVENTS = ("start", "done", "failed", "wait", "armed", "airborne", "landed",
-                   "grab", "release")
+                   "grab", "release", "retry", "recovery", "replan", "retire", "aborted")
 
 
 @dataclass
@@ -54,11 +54,13 @@ def fly_plan(plan: Plan, configs: dict[str, AgentConfig], clock: Clock, out_dir:
              fence: Fence | None = None, brick_heights: dict[str, float] | None = None,
              say: Callable[[str], None] = print, progress: bool = True,
              world_report: Callable[[], dict] | None = None,
-             loss_floor_wall_s: float = 0.0) -> RunResult:
+             loss_floor_wall_s: float = 0.0, replanner=None, recovery=None) -> RunResult:
     """Connect, preflight, execute; `world_report` (a simulator's) is folded into the summary.
 
     loss_floor_wall_s: a sped-up simulation's lower bound on link-loss detection, in wall
-    seconds (see Link)."""
+    seconds (see Link).  replanner + recovery (executive.replan.Replanner, the mission's
+    Recovery): failures are answered by the recovery policy and re-plans; without them
+    the first failure ends in the safe state."""
     missing = [a for a in plan.agents if a not in configs]
     if missing:
         return RunResult(False, refused=f"no agent config for {', '.join(missing)}")
@@ -85,11 +87,12 @@ def fly_plan(plan: Plan, configs: dict[str, AgentConfig], clock: Clock, out_dir:
         if log_path:
             files["log"] = log_path
         say("all preflight checks passed: executing the plan")
-        executive = Executive(plan, configs, links, clock, log, brick_heights, say)
+        executive = Executive(plan, configs, links, clock, log, brick_heights, say,
+                              replanner=replanner, recovery=recovery)
         outcome = executive.run()
         log.close()
         wall = world_report() if world_report else None
-        summary = summarise(plan, log.records, outcome.failure, wall)
+        summary = summarise(plan, log.records, outcome.failure, wall, outcome.versions, outcome)
         if out_dir:
             files.update(write_outputs(plan, summary, out_dir, outcome))
         ok = outcome.ok and summary.ok and (wall is None or bool(wall.get("ok")))
@@ -117,8 +120,11 @@ def write_outputs(plan: Plan, summary: Summary, out_dir: Path, outcome: Outcome
              + (f"{m.executed_makespan_s:.1f} s" if m.executed_makespan_s is not None
                 else "incomplete")
              + f", {m.bricks_placed_count}/{m.bricks_planned} bricks placed")
+    versions = [(t, v, (outcome.replans[k - 1].reason if 0 < k <= len(outcome.replans)
+                        else "")) for k, (t, v) in enumerate(outcome.versions)]
     files["gantt_executed"] = draw_gantt(plan, out_dir / "gantt-executed.png",
-                                         executed=summary.executed_entries(), title=title)
+                                         executed=summary.executed_entries(), title=title,
+                                         versions=versions if len(versions) > 1 else None)
     return files
 
 

@@ -17,6 +17,7 @@ from executive.log import ExecLog
 from mavlink_iface import frames, modes
 from mavlink_iface.link import CommandResult, CommandTracker, Link
 from planner.agent_config import AgentConfig
+from planner.mission import Recovery
 from planner.plan import Action
 
 STREAM_BEFORE_OFFBOARD_S = 1.2   # s of setpoints streamed before switching to offboard
@@ -24,10 +25,11 @@ ARM_RETRY_S = 1.0                # s between arming attempts while the vehicle i
 
 
 class ActionFailed(Exception):
-    """An agent cannot go on; the message says which agent, which action and why."""
+    """An agent cannot go on; the message says which agent, which action and why, and its
+    `kind` (planner.mission.FAILURE_KINDS) is what the recovery policy decides on."""
 
-    def __init__(self, agent: str, action: str, reason: str):
-        self.agent, self.action, self.reason = agent, action, reason
+    def __init__(self, agent: str, action: str, reason: str, kind: str = "internal"):
+        self.agent, self.action, self.reason, self.kind = agent, action, reason, kind
         where = f"{action}" if action else agent
         super().__init__(f"{where}: {reason}")
 
@@ -41,6 +43,7 @@ class Context:
     configs: dict[str, AgentConfig]
     brick_heights: dict[str, float] = field(default_factory=dict)   # colour -> m
     t0: float = 0.0                                                  # clock time of plan t=0
+    recovery: Recovery | None = None          # the mission's recovery settings (None: none)
 
     def height(self, colour: str) -> float:
         return self.brick_heights.get(colour, 0.2)
@@ -74,6 +77,13 @@ class Runner:
         self._program: Iterator | None = None
         self.expect_mode: str | None = None      # the mode we fly in (OFFBOARD / GUIDED)
         self._mode_seen = False
+        # re-planning (executive/replan.py): out of the team, hovering until a new plan,
+        # hover once the current action is done; prepare() runs once per execution
+        self.out = False
+        self.out_reason = ""
+        self.hovering = False
+        self.hold_after = False
+        self._prepared = False
 
     # -- clock and log --------------------------------------------------------------------
     @property
@@ -93,8 +103,8 @@ class Runner:
         aid = self.current.id if action is None and self.current else (action or "")
         self.ctx.log.add(self.t, self.id, aid, event, self.position(), detail)
 
-    def fail(self, reason: str) -> ActionFailed:
-        return ActionFailed(self.id, self.current.id if self.current else "", reason)
+    def fail(self, reason: str, kind: str = "internal") -> ActionFailed:
+        return ActionFailed(self.id, self.current.id if self.current else "", reason, kind)
 
     # -- stepping -------------------------------------------------------------------------
     def tick(self, now: float) -> None:
@@ -107,13 +117,15 @@ class Runner:
             silence = self.link.silence_s(now)
             what = "never answered" if silence == float("inf") else \
                 f"no heartbeat for {silence:.1f} s"
-            raise self.fail(f"link lost ({what})")
+            raise self.fail(f"link lost ({what})", "link_lost")
         if self.deadline is not None and now > self.deadline and self.current:
             planned = self.current.end_s - self.current.start_s
             elapsed = self.t - self.ctx.board.started[self.current.id]
             raise self.fail(f"timed out after {elapsed:.1f} s (planned {planned:.1f} s, limit "
-                            f"{action_timeout(self.current, self.cfg):.1f} s)")
+                            f"{action_timeout(self.current, self.cfg):.1f} s)", "timeout")
+        self.check_battery()
         self.check_mode()
+        self.check_payload()
         pos = self.position()
         if pos is not None:
             self.ctx.board.positions[self.id] = pos
@@ -143,16 +155,88 @@ class Runner:
             self._mode_seen = True
         elif self._mode_seen:
             raise self.fail(f"the vehicle left {self.expect_mode} (now {mode}): its failsafe "
-                            "or a pilot took over — not fighting it")
+                            "or a pilot took over — not fighting it", "mode_lost")
+
+    def check_payload(self) -> None:
+        """Fail (brick_lost) if a carried brick is gone; runners that carry override it."""
+
+    def check_battery(self) -> None:
+        """Fail (battery_low) when the battery falls below battery_min_pct while working."""
+        pct = self.link.tel.battery_pct
+        if (pct is not None and pct < self.cfg.battery_min_pct and self.streaming
+                and self.expect_mode is not None):
+            raise self.fail(f"battery at {pct:.0f} % (below battery_min_pct "
+                            f"{self.cfg.battery_min_pct:g} %)", "battery_low")
 
     def program(self) -> Iterator:
-        yield from self.prepare()
+        if not self._prepared:
+            yield from self.prepare()
+            self._prepared = True
         for action in self.actions:
+            if action.id in self.ctx.board.finished:     # done under an earlier plan version
+                continue
+            if self.hold_after:
+                yield from self.hover()
             yield from self.wait_for(action)
             yield from self.begin(action)
             yield from self.perform(action)
             self.end(action)
+        if self.hold_after:
+            yield from self.hover()
         yield from self.finish()
+
+    # -- re-planning ----------------------------------------------------------------------
+    def hold_now(self) -> None:
+        """Drop whatever the runner was doing and hover (hold) where it is."""
+        if self.current is not None:
+            self.log("aborted", "for a re-plan")
+        self.current = self.pending = None
+        self.deadline = None
+        self._program = self.hover()
+
+    def hover(self) -> Iterator:
+        """Hold position (still streaming, still making way for others) until the executor
+        hands over a new plan; never returns on its own."""
+        self.hold_after = False
+        self.current = self.pending = None
+        self.deadline = None
+        self.hovering = True
+        self.stop_motion()
+        self.log("hover", "waiting for a new plan")
+        while True:
+            yield from self.idle()
+
+    def stop_motion(self) -> None:
+        """Come to rest where the vehicle is (runners override)."""
+
+    def new_plan(self, actions: list[Action]) -> None:
+        """Continue with a new action list; actions already finished are skipped."""
+        self.actions = list(actions)
+        self._program = None
+        self.hovering = self.hold_after = False
+        self.current = self.pending = None
+        self.deadline = None
+        self.done = False
+
+    def retire(self, command: str, reason: str) -> None:
+        """Out of the team: tell the vehicle `command` (LAND / HOLD / "" for nothing)."""
+        self.out, self.out_reason = True, reason
+        self.current = self.pending = None
+        self.deadline = None
+        self._program = self._retire(command)
+
+    def _retire(self, command: str) -> Iterator:
+        self.take_control(None)
+        self.hovering = False
+        if command and self.link.alive(self.now):
+            tout = self.cfg.timeouts
+            result = yield from self.poll_command(self.link.mode_tracker(
+                command, tout.command_s, tout.command_retries))
+            self.log("retire", f"{command} {'accepted' if result.ok else 'refused'}")
+        else:
+            self.log("retire", "not commanded (" + ("no link" if command else
+                                                    "its own failsafe acts") + ")")
+        self.streaming = False
 
     def prepare(self) -> Iterator:
         return iter(())
@@ -231,7 +315,7 @@ class Runner:
             if result.ok:
                 break
             if result.status == "unknown" or self.now + ARM_RETRY_S > end:
-                raise self.fail(f"arming refused — {result.describe()}")
+                raise self.fail(f"arming refused — {result.describe()}", "command_rejected")
             yield from self.wait(ARM_RETRY_S)
         self.log("armed")
 
@@ -243,7 +327,7 @@ class Runner:
                 break
             yield
         if not result.ok:
-            raise self.fail(f"{what} failed — {result.describe()}")
+            raise self.fail(f"{what} failed — {result.describe()}", "command_rejected")
         return result
 
     def poll_command(self, tracker: CommandTracker) -> Iterator:

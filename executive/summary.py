@@ -1,5 +1,7 @@
 """What happened against what was planned: executed makespan, per-action delays, bricks
-placed — from the plan and the execution log alone (pure functions)."""
+placed, re-plans and what is out of reach — from the plan versions and the execution log
+alone (pure functions).  With a simulator's world report, the "bricks placed" count (the
+executive's log) is set against the wall the world sees, and any difference is named."""
 
 from __future__ import annotations
 
@@ -19,7 +21,7 @@ class ActionResult:
     planned_end_s: float
     start_s: float | None
     end_s: float | None
-    status: str                        # done | failed | started | not_started
+    status: str                        # done | failed | started | not_started | superseded
 
     @property
     def delay_s(self) -> float | None:
@@ -36,10 +38,25 @@ class Summary:
     bricks_placed: list[str]
     failure: str = ""
     wall: dict = field(default_factory=dict)       # the world report, when a simulator gave one
+    replans: list[dict] = field(default_factory=list)          # one per re-plan
+    out_of_reach: dict[str, str] = field(default_factory=dict)  # brick -> why it was given up
+    out: dict[str, str] = field(default_factory=dict)           # vehicle -> why it is out
+    slot_ids: list[str] = field(default_factory=list)           # every brick of the wall
 
     @property
     def ok(self) -> bool:
         return not self.failure and self.bricks_placed_count == self.bricks_planned
+
+    @property
+    def best_allowed(self) -> bool:
+        """No failure left unrecovered, and every slot not built is out of reach (with a
+        reason): the best the faults still allowed."""
+        missing = set(self.slots) - set(self.bricks_placed)
+        return not self.failure and missing <= set(self.out_of_reach)
+
+    @property
+    def slots(self) -> list[str]:
+        return self.slot_ids or self.bricks_placed
 
     @property
     def bricks_placed_count(self) -> int:
@@ -61,13 +78,16 @@ class Summary:
         d = asdict(self)
         d["executed_makespan_ratio"] = self.ratio
         d["ok"] = self.ok
+        d["best_allowed"] = self.best_allowed
         for a, src in zip(d["actions"], self.actions):
             a["delay_s"] = src.delay_s
         return d
 
 
 def summarise(plan: Plan, records: list[Record], failure: str = "",
-              wall: dict | None = None) -> Summary:
+              wall: dict | None = None, versions: list | None = None, outcome=None) -> Summary:
+    """versions: (take-over time, Plan) per plan version of a run that re-planned (the
+    first is `plan`); outcome: the executor's Outcome (re-plans, vehicles out)."""
     starts: dict[str, float] = {}
     ends: dict[str, float] = {}
     failed: set[str] = set()
@@ -81,17 +101,30 @@ def summarise(plan: Plan, records: list[Record], failure: str = "",
         elif r.event == "failed":
             failed.add(r.action)
     results = []
-    for a in sorted(plan.actions(), key=lambda x: (x.start_s, x.agent)):
+    versions = versions or [(0.0, plan)]
+    last = versions[-1][1]
+    merged: dict = {}
+    for _t, v in versions:
+        for a in v.actions():
+            merged[a.id] = a
+    current = {a.id for a in last.actions()}
+    for a in sorted(merged.values(), key=lambda x: (x.start_s, x.agent)):
         status = ("done" if a.id in ends else "failed" if a.id in failed
-                  else "started" if a.id in starts else "not_started")
+                  else "started" if a.id in starts
+                  else "not_started" if a.id in current else "superseded")
         results.append(ActionResult(a.id, a.agent, a.action, a.brick, a.start_s, a.end_s,
                                     starts.get(a.id), ends.get(a.id), status))
     placed = sorted({a.brick for a in results if a.action == "PD" and a.status == "done"})
-    all_done = bool(results) and all(a.status == "done" for a in results)
+    all_done = bool(results) and all(a.status == "done" for a in results if a.id in current)
     makespan = max((a.end_s for a in results if a.end_s is not None), default=None)
+    replans, dropped, out = [], {}, {}
+    if outcome is not None:
+        replans = [asdict(r) for r in getattr(outcome, "replans", [])]
+        dropped = dict(getattr(outcome, "out_of_reach", {}))
+        out = dict(getattr(outcome, "out", {}))
     return Summary(plan.metrics.makespan_s, makespan if all_done else None, results,
                    len(plan.bricks) or len({a.brick for a in results}), placed, failure,
-                   wall or {})
+                   wall or {}, replans, dropped, out, sorted(plan.bricks))
 
 
 def format_summary(s: Summary) -> str:
@@ -104,6 +137,17 @@ def format_summary(s: Summary) -> str:
         lines.append(f"execution incomplete (planned makespan {s.planned_makespan_s:.1f} s)")
     lines.append(f"bricks placed: {s.bricks_placed_count}/{s.bricks_planned}"
                  + (f" ({', '.join(s.bricks_placed)})" if s.bricks_placed else ""))
+    for r in s.replans:
+        lines.append(f"re-plan v{r['version']} at {r['t_s']:.1f} s ({r['reason']}): planned in "
+                     f"{r['planning_s'] * 1000:.0f} ms, {r['to_build']} to build"
+                     + (f", {len(r['moved'])} reassigned" if r['moved'] else "")
+                     + (f" — FAILED: {r['error']}" if r.get('error') else ""))
+    for v, why in sorted(s.out.items()):
+        lines.append(f"out: {v} ({why})")
+    missing = sorted(set(s.slots) - set(s.bricks_placed))
+    if missing:
+        lines.append("missing: " + "; ".join(
+            f"{b} ({s.out_of_reach.get(b, 'not built: the run stopped')})" for b in missing))
     delays = [a for a in s.actions if a.delay_s is not None]
     if delays:
         worst = max(delays, key=lambda a: a.delay_s)
@@ -118,6 +162,16 @@ def format_summary(s: Summary) -> str:
         lines.append("placement delays: " + ", ".join(f"{b} {d:+.1f} s"
                                                       for b, d in sorted(by_brick.items())))
     if s.wall:
+        built = sorted(x["id"] for x in s.wall.get("slots", []) if x.get("placed"))
+        if built != s.bricks_placed:
+            only_log = sorted(set(s.bricks_placed) - set(built))
+            only_wall = sorted(set(built) - set(s.bricks_placed))
+            lines.append(f"note: the world sees {len(built)} slot(s) built, the executive logged "
+                         f"{s.bricks_placed_count} placement(s)"
+                         + (f"; placed by the log but not in its slot: {', '.join(only_log)}"
+                            if only_log else "")
+                         + (f"; in a slot without a logged placement: {', '.join(only_wall)}"
+                            if only_wall else ""))
         errs = [x["error_m"] for x in s.wall.get("slots", []) if x.get("error_m") is not None]
         order = all(x.get("support_order_ok") for x in s.wall.get("slots", []))
         lines.append(f"wall: {'OK' if s.wall.get('ok') else 'NOT RIGHT'}; "

@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 from typing import Iterator
 
-from executive.runner import STREAM_BEFORE_OFFBOARD_S, Runner, action_timeout
+from executive.runner import STREAM_BEFORE_OFFBOARD_S, ActionFailed, Runner, action_timeout
 from executive.trajectory import Limits, Motion, State, plan_motion
 from mavlink_iface import frames
 from mavlink_iface.telemetry import GRIPPER_HOLDING, IN_AIR, ON_GROUND, TAKEOFF
@@ -24,6 +24,7 @@ SETTLE_SPEED = 0.08        # m/s
 PLACE_CLEARANCE_M = 0.01   # brick bottom above its support when released
 GRASP_WAIT_S = 3.0         # for the gripper to report holding
 TAKEOFF_TOL_M = 0.3
+RETRY_CLIMB_M = 0.5        # climb before locating the brick again after a missed grasp
 
 
 class UavRunner(Runner):
@@ -35,6 +36,7 @@ class UavRunner(Runner):
         self.sp_yaw = math.radians(c.home_yaw_deg)
         self.stream_since: float | None = None
         self.flavour = c.autopilot
+        self.carrying: str | None = None       # brick held since its grasp was confirmed
 
     # -- setpoints ------------------------------------------------------------------------
     def send_setpoint(self) -> None:
@@ -52,6 +54,10 @@ class UavRunner(Runner):
         if not self.streaming:
             self.streaming = True
             self.stream_since = self.now
+
+    def stop_motion(self) -> None:
+        if self.sp is not None:
+            self.sp = State(self.sp.pos)
 
     def hover_here(self) -> None:
         self.sp = State(self.position() or tuple(self.cfg.home))
@@ -110,7 +116,7 @@ class UavRunner(Runner):
             if self.now > end:
                 raise self.fail(f"did not settle {what} within {timeout_s:g} s "
                                 f"(position error {err:.3f} m)" if p else
-                                f"no position while settling {what}")
+                                f"no position while settling {what}", "settle_failed")
             yield
 
     # -- airspace --------------------------------------------------------------------------
@@ -127,7 +133,7 @@ class UavRunner(Runner):
             while not board.claim(self.id, xy, self.brick):
                 if self.now - since > limit:
                     raise self.fail(f"waited {self.now - since:.1f} s for airspace at "
-                                    f"({xy[0]:.1f}, {xy[1]:.1f}) (limit {limit:.1f} s)")
+                                    f"({xy[0]:.1f}, {xy[1]:.1f}) (limit {limit:.1f} s)", "timeout")
                 yield from self.idle()
             if self.deadline is not None:
                 self.deadline += self.now - since
@@ -199,7 +205,7 @@ class UavRunner(Runner):
                 if p is not None and p[2] >= altitude - TAKEOFF_TOL_M:
                     break
                 if self.now > end:
-                    raise self.fail(f"take-off to {altitude:g} m did not reach it")
+                    raise self.fail(f"take-off to {altitude:g} m did not reach it", "timeout")
                 yield
             self.hover_here()
             self.sp = State((self.sp.pos[0], self.sp.pos[1], self.sp.pos[2]))
@@ -234,15 +240,61 @@ class UavRunner(Runner):
         return a.target[2] + self.ctx.height(a.colour) / 2 + clearance
 
     def pick_up(self, a: Action) -> Iterator:
+        """Descend, grab, confirm; a grasp not confirmed: open, climb, locate the brick
+        again and retry, up to `retries` times (joint partners retry together), then
+        escalate (grasp_missed)."""
         yaw = math.radians(a.yaw_deg)
         low = self.body_point((a.target[0], a.target[1], self._grip_height(a)), yaw)
-        yield from self.fly(low, "descend")
-        yield from self.settle(SETTLE_XY_M, "over the brick")
-        yield from self.meet("grab")
-        yield from self.grip(True, a)
-        yield from self.meet("held")
+        retries = self.grasp_retries()
+        for attempt in range(retries + 1):
+            started = self.now
+            yield from self.fly(low, "descend" if attempt == 0 else f"descend{attempt}")
+            yield from self.settle(SETTLE_XY_M, "over the brick")
+            yield from self.meet("grab" if attempt == 0 else f"grab{attempt}")
+            try:
+                yield from self.grip(True, a)
+                held, why = True, ""
+            except ActionFailed as exc:
+                if exc.kind != "grasp_missed":
+                    raise
+                held, why = False, exc.reason
+            r = yield from self.meet("held" if attempt == 0 else f"held{attempt}",
+                                     1.0 if held else 0.0)
+            all_held = held if r is None else all(v > 0 for v in r.arrived.values())
+            if all_held:
+                self.carrying = a.brick
+                break
+            if attempt == retries:
+                raise self.fail(f"{why or 'a partner did not confirm its grasp'} "
+                                f"({retries + 1} attempt(s))", "grasp_missed")
+            self.log("retry", f"grasp {attempt + 2}/{retries + 1}: "
+                     + (why or "a partner missed its grasp"))
+            if held or self.link.tel.gripper is not None:
+                yield from self.open_gripper()
+            yield from self.fly(_lift(low, RETRY_CLIMB_M), f"retry{attempt}")
+            if self.deadline is not None:         # a retry is not this action overrunning
+                self.deadline += self.now - started
         yield from self.climb_to(self.cruise(a), "climb")
         self.free()
+
+    def check_payload(self) -> None:
+        if self.carrying and self.cfg.gripper.confirm == "gripper_state" \
+                and self.link.tel.gripper not in (None, GRIPPER_HOLDING):
+            brick, self.carrying = self.carrying, None
+            raise self.fail(f"brick {brick} lost: the gripper reports "
+                            f"{_gripper_name(self.link.tel.gripper)} while carrying it",
+                            "brick_lost")
+
+    def grasp_retries(self) -> int:
+        rec = self.ctx.recovery
+        return rec.gripper_retries if rec is not None else 0
+
+    def open_gripper(self) -> Iterator:
+        """Open the gripper without judging the result (before a new grasp attempt)."""
+        g, tout = self.cfg.gripper, self.cfg.timeouts
+        yield from self.poll_command(self.link.gripper_tracker(False, g.instance, tout.command_s,
+                                                               tout.command_retries))
+        yield from self.wait(0.5)
 
     def place(self, a: Action) -> Iterator:
         yaw = math.radians(a.yaw_deg)
@@ -253,7 +305,8 @@ class UavRunner(Runner):
         if self.link.tel.gripper is not None and self.link.tel.gripper != GRIPPER_HOLDING \
                 and self.cfg.gripper.confirm == "gripper_state":
             raise self.fail(f"no brick in the gripper before release (gripper reports "
-                            f"{_gripper_name(self.link.tel.gripper)})")
+                            f"{_gripper_name(self.link.tel.gripper)})", "brick_lost")
+        self.carrying = None      # from here a partner's release opens our grip too
         yield from self.meet("release")
         yield from self.grip(False, a)
         yield from self.meet("released")
@@ -275,13 +328,14 @@ class UavRunner(Runner):
                     state = self.link.tel.gripper
                     raise self.fail(
                         f"{'grasp not confirmed' if grab else 'release not confirmed'}: gripper "
-                        f"reports {_gripper_name(state)} after {GRASP_WAIT_S:g} s")
+                        f"reports {_gripper_name(state)} after {GRASP_WAIT_S:g} s",
+                        "grasp_missed" if grab else "command_rejected")
                 yield
         self.log("grab" if grab else "release", a.brick)
 
     def finish(self) -> Iterator:
         """Plan done: fly home at cruise altitude and land there."""
-        if not self.actions or self.sp is None:
+        if self.sp is None or (not self.actions and not self.in_air()):
             return
         alt = self.cfg.cruise_altitude
         yield from self.climb_to(alt, "home-climb")
@@ -303,7 +357,11 @@ class UavRunner(Runner):
                 self.log("landed")
                 return
             yield
-        raise self.fail("did not land within 60 s")
+        raise self.fail("did not land within 60 s", "timeout")
+
+
+def _lift(p, dz: float) -> tuple[float, float, float]:
+    return (p[0], p[1], p[2] + dz)
 
 
 def _gripper_name(state) -> str:

@@ -22,6 +22,9 @@ class UgvRunner(Runner):
         self.cmd = Command(0.0, 0.0)
         self.armed = False
 
+    def stop_motion(self) -> None:
+        self.cmd = Command(0.0, 0.0)
+
     def send_setpoint(self) -> None:
         # ENU yaw rate (counter-clockwise) -> NED yaw rate (clockwise)
         self.link.send_body_velocity(self.cmd.forward, -self.cmd.yaw_rate)
@@ -106,7 +109,8 @@ class UgvRunner(Runner):
                 if self.now > end:
                     raise self.fail(f"{'grasp' if grab else 'release'} not confirmed: arm "
                                     f"gripper reports {self.link.tel.gripper} after "
-                                    f"{planned + GRIP_WAIT_S:g} s")
+                                    f"{planned + GRIP_WAIT_S:g} s",
+                                    "grasp_missed" if grab else "command_rejected")
                 yield
         else:                        # no grasp sensor: give the arm its planned time
             end = self.now + planned
@@ -116,7 +120,7 @@ class UgvRunner(Runner):
 
     def finish(self) -> Iterator:
         """Plan done: drive home (out of everyone's way) and hold."""
-        if not self.actions:
+        if not self.actions and not self.armed:
             return
         h = self.cfg.home
         yield from self.drive(Pose(h[0], h[1], math.radians(self.cfg.home_yaw_deg)))

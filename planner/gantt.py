@@ -30,8 +30,13 @@ def shaping_edges(plan: Plan) -> list[tuple[str, str]]:
 
 
 def draw_gantt(plan: Plan, path: str | Path, executed: list[dict[str, Any]] | None = None,
-               mission: Any = None, title: str | None = None) -> Path:
-    """Write the chart to `path` (.png or .svg); returns the path."""
+               mission: Any = None, title: str | None = None,
+               versions: list[tuple[float, Plan, str]] | None = None) -> Path:
+    """Write the chart to `path` (.png or .svg); returns the path.
+
+    versions: plan versions of an execution that re-planned, as (take-over time, plan,
+    label); the plan rows then show each version's actions from where it took over (until
+    the next took over), with a vertical line and its label at each take-over."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -43,21 +48,39 @@ def draw_gantt(plan: Plan, path: str | Path, executed: list[dict[str, Any]] | No
     row = {a: i for i, a in enumerate(reversed(agents))}
     height = 0.36 if executed else 0.6
     end = max([plan.metrics.makespan_s] + [float(e["end_s"]) for e in executed or []
-                                            if e.get("end_s") is not None])
+                                            if e.get("end_s") is not None]
+              + [v[1].metrics.makespan_s for v in versions or []])
+    if versions and len(versions) > 1:
+        for v in versions:
+            for aid in v[1].agents:
+                if aid not in row:
+                    row[aid] = len(row)
+                    agents.insert(0, aid)
     n_actions = len(plan.actions())
     fig, ax = plt.subplots(figsize=(max(10.0, min(40.0, n_actions * 0.12)),
                                     1.0 + 0.9 * len(agents) * (1.6 if executed else 1.0)))
     centre: dict[str, tuple[float, float]] = {}
-    for agent, entry in plan.agents.items():
-        y = row[agent] + (height / 2 + 0.02 if executed else 0)
-        for a in entry["actions"]:
-            ax.broken_barh([(a.start_s, a.end_s - a.start_s)], (y - height / 2, height),
-                           facecolors=COLOURS[a.action], edgecolors="black", linewidth=0.4)
-            if a.action == "GW":
-                ax.text((a.start_s + a.end_s) / 2, y, a.brick, ha="center", va="center",
-                        fontsize=6, clip_on=True)
-            centre[a.id] = (a.start_s, y)
-    for src, dst in shaping_edges(plan):
+    spans = [(plan, 0.0, float("inf"))]
+    if versions and len(versions) > 1:
+        spans = [(v[1], v[0], versions[k + 1][0] if k + 1 < len(versions) else float("inf"))
+                 for k, v in enumerate(versions)]
+    for k, (shown, t_from, t_to) in enumerate(spans[1:], start=2):
+        ax.axvline(t_from, color="#aa0000", linestyle="--", linewidth=0.8)
+        ax.text(t_from, len(agents) - 0.45, f" v{k}: {versions[k - 1][2]}"[:60], color="#aa0000",
+                fontsize=6, va="top", ha="left", rotation=0, clip_on=True)
+    for shown, t_from, t_to in spans:
+        for agent, entry in shown.agents.items():
+            y = row[agent] + (height / 2 + 0.02 if executed else 0)
+            for a in entry["actions"]:
+                if len(spans) > 1 and not t_from - 1e-6 <= a.start_s < t_to:
+                    continue
+                ax.broken_barh([(a.start_s, a.end_s - a.start_s)], (y - height / 2, height),
+                               facecolors=COLOURS[a.action], edgecolors="black", linewidth=0.4)
+                if a.action == "GW":
+                    ax.text((a.start_s + a.end_s) / 2, y, a.brick, ha="center", va="center",
+                            fontsize=6, clip_on=True)
+                centre[a.id] = (a.start_s, y)
+    for src, dst in shaping_edges(plan) if len(spans) == 1 else ():
         index = plan.action_index()
         x0 = index[src].end_s
         y0 = centre[src][1]

@@ -91,7 +91,11 @@ def restrict(problem: Problem, state: MissionState, mission: Mission) -> Restric
     its ready time."""
     placed = _placed_set(state)
     out_agents = {a.id: a.reason or "not available" for a in state.agents if not a.available}
-    carried = {a.carrying: a.id for a in state.agents if a.carrying and a.available}
+    carriers: dict[str, set[str]] = {}
+    for a in state.agents:
+        if a.carrying and a.available:
+            carriers.setdefault(a.carrying, set()).add(a.id)
+    carried = {b: "+".join(sorted(c)) for b, c in carriers.items()}
     dropped: dict[str, str] = {}
     keep: list[FlatBrick] = []
     need: dict[str, int] = {}
@@ -100,14 +104,14 @@ def restrict(problem: Problem, state: MissionState, mission: Mission) -> Restric
             continue
         if b.id in carried:
             agent = carried[b.id]
-            opts = [o for o in b.options if o.agents == (agent,)]
+            opts = [o for o in b.options if set(o.agents) == carriers[b.id]]
             if not opts:
-                dropped[b.id] = f"carried by {agent}, who has no option for it"
+                dropped[b.id] = f"carried by {agent}, which is no option for it"
                 continue
             o = opts[0]
             zero = (0.0, 0.0, o.durations[2], o.durations[3])
-            keep.append(replace(b, options=(replace(o, durations=zero,
-                                                    agent_durations=(zero,)),)))
+            own = tuple((0.0, 0.0, d[2], d[3]) for d in o.agent_durations) or (zero,)
+            keep.append(replace(b, options=(replace(o, durations=zero, agent_durations=own),)))
             continue
         opts = tuple(o for o in b.options if not set(o.agents) & set(out_agents))
         if not opts:
@@ -151,13 +155,15 @@ def restrict(problem: Problem, state: MissionState, mission: Mission) -> Restric
         if b.id not in carried:
             continue
         agent = carried[b.id]
+        holders = carriers[b.id]
         if all(s in placed for s in (b.geometry.supports if b.geometry else ())):
             final = [replace(x, order=x.order - 10 ** 6) if x.id == b.id else x for x in final]
             continue
         kept = []
         for x in final:
             if x.order < b.order and x.id != b.id:
-                x = replace(x, options=tuple(o for o in x.options if agent not in o.agents))
+                x = replace(x, options=tuple(o for o in x.options
+                                             if not holders & set(o.agents)))
                 if not x.options:
                     dropped[x.id] = f"only {agent} could place it, and {agent} holds {b.id}"
                     continue

@@ -1,0 +1,323 @@
+"""Re-planning in flight: the live MissionState from what the executive knows, the re-plan
+itself on a worker thread (so the runners keep streaming setpoints while it runs), and
+what changed between two plan versions.
+
+The executor drives it (executive/executor.py): on a failure the recovery policy answers
+"replan" → every healthy runner finishes the action it is in and hovers → `live_state`
+→ `Replanner.start` → the runners hover until `Replanner.poll` returns the new plan →
+each runner gets its new action list (actions already done stay done).
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from mavlink_iface.telemetry import GRIPPER_HOLDING
+from planner.plan import Plan
+from planner.state import AgentState, MissionState, write_state
+
+
+@dataclass
+class Replan:
+    """One re-plan, as logged and summarised."""
+
+    version: int                      # the new plan's version (the first plan is 1)
+    t_s: float                        # plan clock when the state was taken
+    reason: str
+    planning_s: float = 0.0
+    state_file: str = ""
+    placed: int = 0
+    to_build: int = 0
+    dropped: dict[str, str] = field(default_factory=dict)
+    moved: list[str] = field(default_factory=list)    # bricks that changed carriers
+    error: str = ""
+
+    def line(self) -> str:
+        what = (f"{self.to_build} brick(s) to build, {self.placed} placed"
+                + (f", {len(self.dropped)} out of reach" if self.dropped else "")
+                + (f", {len(self.moved)} reassigned" if self.moved else ""))
+        return (f"v{self.version} at {self.t_s:.1f} s ({self.reason}): {what}; planned in "
+                f"{self.planning_s * 1000:.0f} ms" + (f" — FAILED: {self.error}" if self.error
+                                                     else ""))
+
+
+def placed_bricks(finished: dict[str, float]) -> set[str]:
+    return {aid.split("/")[2] for aid in finished if aid.count("/") == 2
+            and aid.split("/")[1] == "PD"}
+
+
+def picked_positions(plan: Plan, finished: dict[str, float]) -> set[tuple[str, int]]:
+    """(colour, pile index) of every brick of `plan` whose pickup finished."""
+    out = set()
+    for a in plan.actions():
+        if a.action == "PU" and a.id in finished:
+            info = plan.bricks.get(a.brick, {})
+            k = info.get("pile_index")
+            if k is not None and k >= 0:
+                out.add((info.get("colour", a.colour), int(k)))
+    return out
+
+
+def carried_brick(runner, plan: Plan, finished: dict[str, float], placed: set[str]
+                  ) -> str | None:
+    """The brick a healthy runner holds: picked up, not placed, and (if the vehicle
+    reports its gripper) still held."""
+    mine = plan.agents.get(runner.id, {}).get("actions", [])
+    for a in mine:
+        if a.action == "PU" and a.id in finished and a.brick not in placed:
+            grip = runner.link.tel.gripper
+            if runner.cfg.gripper.confirm == "gripper_state" and grip is not None \
+                    and grip != GRIPPER_HOLDING:
+                return None
+            return a.brick
+    return None
+
+
+def live_state(mission, plan: Plan, version: int, t_s: float, runners, finished,
+               pile_taken: set[tuple[str, int]], lost: dict[str, str]) -> MissionState:
+    """The executive's knowledge now, as the planner reads it."""
+    placed = placed_bricks(finished)
+    agents = []
+    for r in runners:
+        carrying = None if r.out else carried_brick(r, plan, finished, placed)
+        agents.append(AgentState(r.id, not r.out, r.position(), t_s, carrying,
+                                 r.out_reason if r.out else ""))
+    taken: dict[str, list[int]] = {}
+    for colour, k in sorted(pile_taken):
+        taken.setdefault(colour, []).append(k)
+    known = {r.id for r in runners}
+    for a in mission.agents:                 # agents without a runner (not in the plan)
+        if a.id not in known:
+            agents.append(AgentState(a.id, False, None, t_s, None, "not in the plan"))
+    return MissionState(mission.sha256, t_s, version, tuple(sorted(placed)), (),
+                        tuple(agents), {c: tuple(v) for c, v in taken.items()},
+                        {b: why for b, why in lost.items() if b not in placed})
+
+
+def changes(old: Plan, new: Plan) -> list[str]:
+    """Bricks whose carriers differ between two versions (both still planned)."""
+    out = []
+    for b, info in new.bricks.items():
+        before = old.bricks.get(b)
+        if before and before.get("agents") != info.get("agents"):
+            out.append(f"{b}: {'+'.join(before['agents'])} -> {'+'.join(info['agents'])}")
+    return out
+
+
+class Replanner:
+    """Plans the rest of the mission from a state with one solver, on a worker thread."""
+
+    def __init__(self, mission, solver: str = "gpgp", options=None,
+                 out_dir: Path | None = None):
+        from planner.solvers import SolveOptions
+
+        self.mission = mission
+        self.solver = solver
+        self.options = options or SolveOptions()
+        self.out_dir = out_dir
+        self._thread: threading.Thread | None = None
+        self._result: tuple | None = None
+
+    def start(self, state: MissionState) -> str:
+        """Write the state file (if there is a run directory) and start planning."""
+        path = ""
+        if self.out_dir is not None:
+            p = Path(self.out_dir) / f"state-{state.plan_version}.json"
+            write_state(state, p)
+            path = str(p)
+        self._result = None
+        self._thread = threading.Thread(target=self._work, args=(state,), daemon=True,
+                                        name="mortar-replan")
+        self._thread.start()
+        return path
+
+    def _work(self, state: MissionState) -> None:
+        from planner.check import check_plan
+        from planner.solvers import plan_mission
+
+        started = time.perf_counter()
+        try:
+            plan, _ = plan_mission(self.mission, self.solver, self.options, state=state)
+            problems = check_plan(self.mission, plan, state)
+            if problems:
+                raise RuntimeError(f"the new plan violates the model: {problems[0]}")
+            self._result = (plan, "", time.perf_counter() - started)
+        except Exception as exc:  # noqa: BLE001 - a failed re-plan ends in the safe state
+            self._result = (None, f"{type(exc).__name__}: {exc}", time.perf_counter() - started)
+
+    def poll(self) -> tuple | None:
+        """(plan or None, error, planning seconds) once done, else None."""
+        if self._thread is None or self._thread.is_alive():
+            return None
+        self._thread = None
+        return self._result
+
+
+class Recoverer:
+    """The executor's recovery: applies the policy to each failure, drains the runners,
+    takes the live state, re-plans on the worker thread, hands out the new plan."""
+
+    def __init__(self, executive, replanner: Replanner, policy):
+        self.ex = executive
+        self.replanner = replanner
+        self.policy = policy
+        self.phase = "run"                 # run | drain | planning
+        self.reasons: list[str] = []
+        self.dirty = False                 # a failure arrived while planning: plan again
+        self.replans: list[Replan] = []
+        self.versions: list[tuple[float, Plan]] = [(0.0, executive.plan)]
+        self.pile_taken: set[tuple[str, int]] = set()
+        self.lost: dict[str, str] = {}
+        self.recovered: list[str] = []
+        self.current: Replan | None = None
+        self.state: MissionState | None = None
+
+    @property
+    def idle(self) -> bool:
+        return self.phase == "run"
+
+    def _log(self, t: float, agent: str, action: str, event: str, detail: str) -> None:
+        self.ex.log.add(t, agent, action, event, None, detail)
+
+    # -- failures -------------------------------------------------------------------------
+    def on_failure(self, r, exc, t: float):
+        """None when the failure is taken care of; else the failure (-> safe state)."""
+        from executive.recovery import decide
+
+        if r.out:                                    # a retiring vehicle: its part ends
+            r.done, r.streaming = True, False
+            self._log(t, r.id, "", "out", f"[{exc.kind}] {exc.reason}")
+            return None
+        d = decide(exc.kind, self.policy, len(self.replans), r.link.alive(),
+                   exc.kind == "mode_lost")
+        if d.response == "safe_stop":
+            return exc
+        self._log(t, r.id, exc.action, "failed", f"[{exc.kind}] {exc.reason}")
+        self._log(t, r.id, exc.action, "recovery", d.why)
+        self.ex.say(f"recovery: {exc} -> {d.why}")
+        self.recovered.append(f"{exc} [{exc.kind}] -> {d.response}")
+        plan, board = self.ex.plan, self.ex.ctx.board
+        brick = exc.action.split("/")[2] if exc.action.count("/") == 2 else ""
+        if exc.kind == "grasp_missed" and brick in plan.bricks:
+            info = plan.bricks[brick]                # that pile brick is not to be had
+            self.pile_taken.add((info["colour"], int(info["pile_index"])))
+            self.lost[brick] = f"grasp missed at {info['colour']} pile brick {info['pile_index']}"
+        if exc.kind == "brick_lost" and brick:
+            self.lost[brick] = exc.reason
+        if d.agent_out:
+            held = carried_brick(r, plan, board.finished, placed_bricks(board.finished))
+            if held:
+                self.lost[held] = f"its carrier {r.id} is out ({exc.kind})"
+            r.retire(d.command, f"{exc.kind}: {exc.reason}")
+            board.free(r.id)
+            board.positions.pop(r.id, None)
+        else:
+            r.hold_now()
+        self.reasons.append(f"{r.id} {exc.kind}")
+        if self.phase == "planning":
+            self.dirty = True
+        self.phase = "planning" if self.phase == "planning" else "drain"
+        self._drain()
+        return None
+
+    def _drain(self) -> None:
+        """Every runner still in finishes the action it is in and hovers; joint actions
+        whose partner stopped are abandoned at once."""
+        runners = [x for x in self.ex.runners if not x.out]
+        stopped = {x.id for x in self.ex.runners if x.out or x.hovering}
+        changed = True
+        while changed:
+            changed = False
+            for x in runners:
+                if x.hovering or x.id in stopped and x.current is None:
+                    continue
+                partners = set(x.current.partners) if x.current else set()
+                if x.current is None or partners & stopped:
+                    x.hold_now()
+                    stopped.add(x.id)
+                    changed = True
+                else:
+                    x.hold_after = True
+
+    # -- stepping -------------------------------------------------------------------------
+    def step(self, t: float):
+        """Advance the re-plan; returns a failure only when the re-plan itself failed."""
+        if self.phase == "drain":
+            if all(x.out or x.hovering or x.done for x in self.ex.runners):
+                self._start(t)
+            return None
+        if self.phase != "planning":
+            return None
+        res = self.replanner.poll()
+        if res is None:
+            return None
+        plan, error, secs = res
+        rp = self.current
+        rp.planning_s = secs
+        if self.dirty:                         # something else failed meanwhile: again
+            self.dirty = False
+            self.phase = "drain"
+            self._drain()
+            return None
+        if plan is None:
+            rp.error = error
+            self.replans.append(rp)
+            from executive.runner import ActionFailed
+            return ActionFailed("", "", f"re-plan failed: {error}", "internal")
+        self._apply(plan, rp, t)
+        return None
+
+    def _start(self, t: float) -> None:
+        ex = self.ex
+        board = ex.ctx.board
+        self.pile_taken |= picked_positions(ex.plan, board.finished)
+        version = len(self.versions) + 1
+        self.state = live_state(self.replanner.mission, ex.plan, version - 1, t, ex.runners,
+                                board.finished, self.pile_taken, self.lost)
+        reason = ", ".join(dict.fromkeys(self.reasons)) or "re-plan"
+        self.current = Replan(version, t, reason)
+        self.current.state_file = self.replanner.start(self.state)
+        self._log(t, "", "", "replan_start", f"v{version}: {reason}")
+        self.phase = "planning"
+
+    def _apply(self, plan: Plan, rp: Replan, t: float) -> None:
+        ex = self.ex
+        board = ex.ctx.board
+        info = plan.solver.get("from_state", {})
+        rp.dropped = dict(info.get("dropped", {}))
+        rp.placed = len(info.get("placed", []))
+        rp.to_build = len(plan.bricks)
+        rp.moved = changes(ex.plan, plan)
+        self.replans.append(rp)
+        keep = set(placed_bricks(board.finished))
+        keep |= {a.carrying for a in self.state.agents if a.carrying}
+        for table in (board.finished, board.started):
+            for aid in [k for k in table if k.count("/") == 2 and k.split("/")[2] not in keep]:
+                del table[aid]
+        board.meetings.clear()
+        board.claims.clear()
+        board.requests.clear()
+        ex.plan = plan
+        self.versions.append((t, plan))
+        self._log(t, "", "", "replan", rp.line())
+        ex.say("re-plan " + rp.line())
+        for b, why in sorted(rp.dropped.items()):
+            ex.say(f"  out of reach: {b}: {why}")
+        for x in ex.runners:
+            if not x.out:
+                if x.done:
+                    x._prepared = False        # it finished (landed / holding): start again
+                x.new_plan(plan.agents.get(x.id, {}).get("actions", []))
+        self.reasons = []
+        self.phase = "run"
+
+    def fill(self, out) -> None:
+        out.replans = list(self.replans)
+        out.versions = list(self.versions)
+        out.out = {x.id: x.out_reason for x in self.ex.runners if x.out}
+        out.recovered = list(self.recovered)
+        if self.replans:
+            out.out_of_reach = dict(self.replans[-1].dropped)
