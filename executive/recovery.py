@@ -27,7 +27,7 @@ DEFAULT_RESPONSES: dict[str, str] = {
     "mode_lost": "replan",         # its failsafe (or a pilot) took over: not fought
     "vehicle_lost": "replan",
     "battery_low": "land",
-    "timeout": "land",
+    "timeout": "replan",           # the vehicle stays in: hover, then the new plan
     "settle_failed": "land",
     "command_rejected": "land",
     "internal": "safe_stop",       # a bug of ours: stop everything

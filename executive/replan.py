@@ -205,12 +205,16 @@ class Recoverer:
             info = plan.bricks[brick]                # that pile brick is not to be had
             self.pile_taken.add((info["colour"], int(info["pile_index"])))
             self.lost[brick] = f"grasp missed at {info['colour']} pile brick {info['pile_index']}"
-        if exc.kind == "brick_lost" and brick:
-            self.lost[brick] = exc.reason
+        if exc.kind == "brick_lost":
+            lost = getattr(r, "lost_brick", None) or brick
+            if lost:
+                self.lost[lost] = exc.reason
+                self._taken(plan, lost)
         if d.agent_out:
             held = carried_brick(r, plan, board.finished, placed_bricks(board.finished))
             if held:
                 self.lost[held] = f"its carrier {r.id} is out ({exc.kind})"
+                self._taken(plan, held)
             r.retire(d.command, f"{exc.kind}: {exc.reason}")
             board.free(r.id)
             board.positions.pop(r.id, None)
@@ -222,6 +226,12 @@ class Recoverer:
         self.phase = "planning" if self.phase == "planning" else "drain"
         self._drain()
         return None
+
+    def _taken(self, plan: Plan, brick: str) -> None:
+        """A lost brick's pile position is empty now (it was picked up)."""
+        info = plan.bricks.get(brick, {})
+        if info.get("pile_index", -1) >= 0:
+            self.pile_taken.add((info["colour"], int(info["pile_index"])))
 
     def _drain(self) -> None:
         """Every runner still in finishes the action it is in and hovers; joint actions

@@ -281,6 +281,7 @@ class UavRunner(Runner):
         if self.carrying and self.cfg.gripper.confirm == "gripper_state" \
                 and self.link.tel.gripper not in (None, GRIPPER_HOLDING):
             brick, self.carrying = self.carrying, None
+            self.lost_brick = brick
             raise self.fail(f"brick {brick} lost: the gripper reports "
                             f"{_gripper_name(self.link.tel.gripper)} while carrying it",
                             "brick_lost")

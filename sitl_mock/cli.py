@@ -48,6 +48,10 @@ def register(sub) -> None:
     f.add_argument("--drop-command-ack", type=int, metavar="N", help="drop the first N COMMAND_ACKs")
     f.add_argument("--drop-mission-ack", type=int, metavar="N", help="drop the first N MISSION_ACKs")
     f.add_argument("--gripper-failure", type=float, metavar="P", help="grab failure probability")
+    f.add_argument("--drop-rate", type=float, metavar="P",
+                   help="probability per carried second that a carried brick falls")
+    f.add_argument("--drop-at", type=_pair, action="append", metavar="AGENT:T",
+                   help="the brick AGENT carries at simulated time T (or next) falls, once")
     f.add_argument("--die", type=_pair, action="append", metavar="AGENT:T",
                    help="the vehicle dies at simulated time T (repeatable)")
     f.add_argument("--low-battery", type=_pair, action="append", metavar="AGENT:PCT",
@@ -66,7 +70,7 @@ def faults_from_args(args):
     for attr, key in (("packet_loss", "packet_loss"), ("latency", "latency_s"),
                       ("drop_command_ack", "drop_command_ack"),
                       ("drop_mission_ack", "drop_mission_ack"),
-                      ("gripper_failure", "gripper_failure_p"),
+                      ("gripper_failure", "gripper_failure_p"), ("drop_rate", "drop_p_per_s"),
                       ("arm_ready_after", "arm_ready_after_s"), ("seed", "seed")):
         value = getattr(args, attr)
         if value is not None:
@@ -75,6 +79,8 @@ def faults_from_args(args):
         changes["outages"] = list(faults.outages) + list(args.outage)
     if args.die:
         changes["die"] = {**faults.die, **dict(args.die)}
+    if args.drop_at:
+        changes["drop_at"] = {**faults.drop_at, **dict(args.drop_at)}
     if args.low_battery:
         changes["low_battery"] = {**faults.low_battery, **dict(args.low_battery)}
     return replace(faults, **changes) if changes else faults

@@ -49,7 +49,8 @@ class Simulation:
         self.clock = SimClock(speedup)
         self.host = host
         self.dt = min(0.05, max(0.02, speedup * 0.002))
-        self.world = World(mission, self.faults.gripper_failure_p, self.faults.seed)
+        self.world = World(mission, self.faults.gripper_failure_p, self.faults.seed,
+                           faults=self.faults)
         o = mission.origin
         self.geo = Geo(o.lat, o.lon, o.alt) if o else Geo(*DEFAULT_ORIGIN)
         self.lock = threading.RLock()

@@ -17,6 +17,7 @@ PAIR_SPAN_TOL = 0.30      # m: a 2-carrier brick drops when the carriers' distan
 PLACE_TOL = 0.05          # m: a slot is built right when its brick lies this close
 YAW_TOL_DEG = 10.0        # deg: a slot is built right when its brick lies this well aligned
 MATCH_RADIUS = 0.5        # m: a resting brick this close to a slot of its colour fills it
+IN_TRANSIT_S = 8.0        # s (sim) after the grab: a timed drop happens in transit, not at the pile
 
 OPEN, CLOSED, HOLDING = 0, 1, 2   # gripper states as reported in NAMED_VALUE_INT "gripper"
 
@@ -107,8 +108,14 @@ class WorldReport:
 class World:
     """Bricks and grippers; called from the simulation thread only (holds no lock itself)."""
 
-    def __init__(self, mission: Mission, gripper_failure_p: float = 0.0, seed: int = 0):
+    def __init__(self, mission: Mission, gripper_failure_p: float = 0.0, seed: int = 0,
+                 faults=None):
         self.mission = mission
+        self.grab_misses = dict(getattr(faults, "grab_misses", {}) or {})
+        self.drop_p_per_s = float(getattr(faults, "drop_p_per_s", 0.0) or 0.0)
+        self.drop_at = dict(getattr(faults, "drop_at", {}) or {})
+        self.drop_rng = random.Random(f"{seed}:drops")
+        self._last_t: float | None = None
         self.slots = geometry.wall_bricks(mission)
         self.bricks: dict[str, WorldBrick] = {}
         self.grippers: dict[str, Gripper] = {}
@@ -143,6 +150,11 @@ class World:
         if g.state == HOLDING:
             return g.state
         g.state, g.brick, g.since = CLOSED, None, t
+        if self.grab_misses.get(agent, 0) > 0:
+            self.grab_misses[agent] -= 1
+            self.events.append((t, "grab_failed", f"{agent}: gripper failure (injected, first "
+                                                  "grabs)"))
+            return g.state
         if self.gripper_failure_p and self.rng.random() < self.gripper_failure_p:
             self.events.append((t, "grab_failed", f"{agent}: gripper failure (injected)"))
             return g.state
@@ -250,7 +262,14 @@ class World:
         grips: agent -> (gripping point, carrier yaw); kinds: agent -> True for a UGV arm.
         Returns the agents whose gripper state changed."""
         changed: set[str] = set()
+        dt = 0.0 if self._last_t is None else max(0.0, t - self._last_t)
+        self._last_t = t
         for b in self.bricks.values():
+            if b.state == "carried" and b.holders and self._falls(b, t, dt):
+                holders = list(b.holders)
+                self._drop(b, t, "fell in transit (injected)")
+                changed.update(holders)
+                continue
             if not b.holders:
                 continue
             if b.state == "pile":
@@ -297,6 +316,17 @@ class World:
             b.centre[0], b.centre[1] = mx - off_mid * ux, my - off_mid * uy
             b.centre[2] = (p1[2] + p2[2]) / 2 - b.height / 2
         return changed
+
+    def _falls(self, b: WorldBrick, t: float, dt: float) -> bool:
+        """Does a carried brick fall now (a drop rate per carried second, or a timed drop)?"""
+        for agent in b.holders:
+            if agent in self.drop_at and t >= self.drop_at[agent] \
+                    and t - self.gripper(agent).since >= IN_TRANSIT_S:
+                del self.drop_at[agent]
+                return True
+        if self.drop_p_per_s and dt > 0:
+            return self.drop_rng.random() < 1.0 - (1.0 - self.drop_p_per_s) ** dt
+        return False
 
     def _grip_point_of(self, b: WorldBrick, off: float) -> tuple[float, float]:
         ux, uy = b.axis()

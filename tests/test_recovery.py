@@ -1,0 +1,202 @@
+"""Recovery end to end in the SITL mock: a missed grasp retried, a brick lost with and
+without a spare, a UAV dying (the survivors finish what they can), the safe state when
+the policy gives up — and the policy table itself."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+
+import pytest
+
+from executive.demo import fly_in_mock, wall_verdict
+from executive.recovery import DEFAULT_RESPONSES, decide
+from planner.mission import FAILURE_KINDS, Recovery
+from sitl_mock import Faults
+
+SPEEDUP = 10.0
+
+
+def quiet(_text: str) -> None:
+    pass
+
+
+@pytest.fixture(scope="module")
+def mission():
+    from mortar.paths import DEFAULT_MISSION
+    from planner.mission import load_mission
+    return load_mission(DEFAULT_MISSION)
+
+
+@pytest.fixture(scope="module")
+def plan(mission):
+    from planner.solvers import plan_mission
+    return plan_mission(mission, "gpgp")[0]
+
+
+def with_spares(mission, **spares):
+    piles = {c: replace(p, spares=spares.get(c, p.spares)) for c, p in mission.piles.items()}
+    return replace(mission, piles=piles)
+
+
+def plan_of(mission):
+    from planner.solvers import plan_mission
+    return plan_mission(mission, "gpgp")[0]
+
+
+def events(result, kind):
+    path = result.files["log"]
+    return [json.loads(line) for line in path.read_text().splitlines()
+            if json.loads(line)["event"] == kind]
+
+
+def no_vehicle_airborne(result):
+    # every UAV that flew ended landed (its log says so) or is out with a dead link
+    out = result.outcome.out
+    for line in result.outcome.safe_state:
+        assert "still not landed" not in line, line
+    landed = {e["agent"] for e in events(result, "landed")}
+    airborne = {e["agent"] for e in events(result, "airborne")}
+    assert airborne - landed <= {a for a, why in out.items() if "link" in why}, (airborne, landed)
+
+
+# -- the policy table -----------------------------------------------------------------------
+
+def test_every_kind_has_a_default_response():
+    assert set(DEFAULT_RESPONSES) == set(FAILURE_KINDS)
+    policy = Recovery()
+    assert decide("grasp_missed", policy, 0).response == "replan"
+    assert not decide("brick_lost", policy, 0).agent_out
+    d = decide("battery_low", policy, 0, answers=True)
+    assert d.agent_out and d.command == "LAND"
+    assert decide("link_lost", policy, 0, answers=False).command == ""
+    assert decide("mode_lost", policy, 0, own_failsafe=True).command == ""     # not fought
+    assert decide("internal", policy, 0).response == "safe_stop"
+    assert decide("brick_lost", policy, policy.max_replans).response == "safe_stop"
+    assert decide("brick_lost", None, 0).response == "safe_stop"
+
+
+def test_mission_overrides_a_response(mission):
+    policy = replace(mission.recovery, responses=(("link_lost", "safe_stop"),))
+    assert decide("link_lost", policy, 0).response == "safe_stop"
+    assert decide("brick_lost", policy, 0).response == "replan"
+
+
+def test_recovery_section_is_validated(tmp_path):
+    from mortar.paths import DEFAULT_MISSION
+    from planner.fields import InputError
+    from planner.mission import load_mission
+
+    text = DEFAULT_MISSION.read_text()
+    base = DEFAULT_MISSION.parent
+    bad = tmp_path / "m.yaml"
+    bad.write_text(text + "\nrecovery:\n  gripper_retries: -1\n  responses:\n"
+                   "    grasp_missed: pray\n    meteor: land\n")
+    import shutil
+    for f in base.parent.joinpath("agents").glob("*.yaml"):
+        (tmp_path.parent / "agents").mkdir(exist_ok=True)
+        shutil.copy(f, tmp_path.parent / "agents" / f.name)
+    with pytest.raises(InputError) as err:
+        load_mission(bad)
+    text = str(err.value)
+    assert "recovery.gripper_retries: must be at least 0" in text
+    assert "recovery.responses.grasp_missed: unknown value 'pray'" in text
+    assert "recovery.responses.meteor: unknown failure kind" in text
+
+
+# -- end to end in the mock ------------------------------------------------------------------
+
+@pytest.mark.parametrize("flavour", ["px4", "ardupilot"])
+def test_a_missed_grasp_is_retried_and_the_wall_is_built(mission, plan, tmp_path, flavour):
+    result = fly_in_mock(mission, plan, tmp_path, SPEEDUP, flavour, progress=False, say=quiet,
+                         faults=Faults(grab_misses={"uav1": 2}), replan="gpgp")
+    retries = events(result, "retry")
+    assert [e["agent"] for e in retries] == ["uav1", "uav1"]
+    assert "grasp 2/3" in retries[0]["detail"] and "grasp 3/3" in retries[1]["detail"]
+    assert result.outcome.replans == []                 # retries sufficed: no re-plan
+    complete, right = wall_verdict(result.summary)
+    assert complete and right and result.ok
+    no_vehicle_airborne(result)
+
+
+def test_without_retries_a_missed_grasp_is_re_planned_around(mission, plan, tmp_path):
+    m = replace(mission, recovery=replace(mission.recovery, gripper_retries=0))
+    m = with_spares(m, green=1, red=1)
+    result = fly_in_mock(m, plan_of(m), tmp_path, SPEEDUP, "px4", progress=False, say=quiet,
+                         faults=Faults(grab_misses={"uav1": 1}), replan="gpgp")
+    out = result.outcome
+    assert len(out.replans) == 1 and "grasp_missed" in out.replans[0].reason
+    state = json.loads((tmp_path / "state-1.json").read_text())
+    assert state["format"] == "mortar-state/1" and state["lost"]
+    complete, right = wall_verdict(result.summary)
+    assert complete and right, result.summary.wall
+    assert result.summary.bricks_placed_count == 11
+    no_vehicle_airborne(result)
+
+
+def test_a_brick_lost_in_transit_is_replaced_from_a_spare(mission, plan, tmp_path):
+    m = with_spares(mission, green=1, red=1)
+    result = fly_in_mock(m, plan_of(m), tmp_path, SPEEDUP, "px4", progress=False, say=quiet,
+                         faults=Faults(drop_at={"uav1": 8.0}), replan="gpgp")
+    out = result.outcome
+    assert out.replans and "brick_lost" in out.replans[0].reason
+    assert out.replans[0].planning_s < 5.0
+    assert not out.out_of_reach
+    complete, right = wall_verdict(result.summary)
+    assert complete and right, result.summary.wall
+    assert len(result.summary.wall["dropped"]) == 1         # the lost one lies on the ground
+    replans = events(result, "replan")
+    assert replans and "v2" in replans[0]["detail"]
+    assert (tmp_path / "gantt-executed.png").stat().st_size > 0
+    no_vehicle_airborne(result)
+
+
+def test_a_brick_lost_without_a_spare_leaves_a_slot_and_what_rests_on_it(mission, plan,
+                                                                         tmp_path):
+    # uav1's first brick (green B1.1) falls in transit; the green pile has no spare: the wall
+    # is one green brick short.  The lost slot is rebuilt with the pile's next green brick,
+    # and the highest green slot (it holds up least) stays empty with what rests on it.
+    result = fly_in_mock(mission, plan, tmp_path, SPEEDUP, "px4", progress=False, say=quiet,
+                         faults=Faults(drop_at={"uav1": 8.0}), replan="gpgp")
+    s = result.summary
+    assert result.outcome.replans and "brick_lost" in result.outcome.replans[0].reason
+    short = {b: why for b, why in s.out_of_reach.items() if "pile has no" in why}
+    assert len(short) == 1
+    (b, why), = short.items()
+    colour = plan.bricks[b]["colour"]
+    assert colour in why
+    highest = max((x for x in plan.bricks if plan.bricks[x]["colour"] == colour),
+                  key=lambda x: (int(x[1:].split(".")[0]), x))
+    assert b == highest
+    for other, why in s.out_of_reach.items():
+        assert other == b or "rests on" in why
+    complete, right = wall_verdict(s)
+    assert not complete and right and s.best_allowed and not s.failure
+    built = {x["id"] for x in s.wall["slots"] if x["placed"]}
+    assert built == set(plan.bricks) - set(s.out_of_reach)
+    no_vehicle_airborne(result)
+
+
+def test_a_uav_dying_leaves_the_survivors_to_build_what_they_can(mission, plan, tmp_path):
+    # uav2 dies early: the orange B1.3 needs two UAVs, so it and all that rests on it go
+    result = fly_in_mock(mission, plan, tmp_path, SPEEDUP, "px4", progress=False, say=quiet,
+                         faults=Faults(die={"uav2": 30.0}), replan="gpgp")
+    out, s = result.outcome, result.summary
+    assert "uav2" in out.out and "link" in out.out["uav2"]
+    assert "B1.3" in s.out_of_reach and "UAV" in s.out_of_reach["B1.3"]
+    built = {x["id"] for x in s.wall["slots"] if x["placed"]}
+    assert built == set(plan.bricks) - set(s.out_of_reach) == {"B1.1", "B1.2", "B1.4"}
+    assert s.best_allowed and not s.failure
+    no_vehicle_airborne(result)
+
+
+def test_the_safe_state_when_the_policy_gives_up(mission, plan, tmp_path):
+    m = replace(mission, recovery=replace(mission.recovery,
+                                          responses=(("link_lost", "safe_stop"),)))
+    result = fly_in_mock(m, plan, tmp_path, SPEEDUP, "px4", progress=False, say=quiet,
+                         faults=Faults(die={"uav2": 30.0}), replan="gpgp")
+    out = result.outcome
+    assert not out.ok and "link lost" in out.failure and out.replans == []
+    lines = {line.split(":")[0]: line for line in out.safe_state}
+    assert "landed" in lines["uav1"] or "already on the ground" in lines["uav1"]
+    assert not result.summary.best_allowed
