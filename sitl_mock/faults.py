@@ -24,6 +24,7 @@ class Faults:
     #                                          it carries then (or next) falls, once
     die: dict[str, float] = field(default_factory=dict)          # agent id -> sim time of death
     low_battery: dict[str, float] = field(default_factory=dict)  # agent id -> start percent
+    battery_drain_x: float = 1.0             # battery drain rate multiplier (endurance / x)
     arm_ready_after_s: float = 2.0           # arming refused ("not ready") before this sim time
     seed: int = 0
 
@@ -34,6 +35,8 @@ class Faults:
             raise ValueError(f"drop_p_per_s must lie in [0, 1], got {self.drop_p_per_s}")
         if not 0.0 <= self.gripper_failure_p <= 1.0:
             raise ValueError(f"gripper_failure_p must lie in [0, 1], got {self.gripper_failure_p}")
+        if self.battery_drain_x <= 0:
+            raise ValueError(f"battery_drain_x must be positive, got {self.battery_drain_x}")
         if self.latency_s < 0:
             raise ValueError(f"latency_s must be at least 0, got {self.latency_s}")
         self.outages = [(float(a), float(b)) for a, b in self.outages]

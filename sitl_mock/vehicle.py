@@ -74,7 +74,8 @@ class Vehicle:
         self.armed = False
         self.alive = True
         self.battery_pct = float(faults.low_battery.get(self.id, 100.0))
-        self.battery_critical_pct = 7.0
+        self.battery_critical_pct = 7.0        # PX4 BAT_CRIT_THR default
+        self.battery_emergency_pct = 5.0       # PX4 BAT_EMERGEN_THR default
         self.cells = 4 if self.kind == "uav" else 3
         self._low_warned = False
         self.gripper_state = 0
@@ -664,16 +665,23 @@ class Vehicle:
             return
         target = self._target(t) if self.armed else None
         self.dyn.step(dt, target, self.armed)
-        self.battery_pct = max(0.0, self.battery_pct - self._drain_rate() * dt)
+        self.battery_pct = max(0.0, self.battery_pct
+                               - self._drain_rate() * self.faults.battery_drain_x * dt)
         self._failsafes(t)
 
     def _failsafes(self, t: float) -> None:
         if self.battery_pct < 20.0 and not self._low_warned:
             self._low_warned = True
             self.status_text(f"Low battery: {self.battery_pct:.0f}% remaining", 4)
-        if (self.battery_pct < self.battery_critical_pct and self.armed and self.kind == "uav"
+        # the autopilots' low-battery failsafe: return home at the critical level (PX4
+        # COM_LOW_BAT_ACT "return at critical", ArduPilot BATT_FS_CRT_ACT RTL), land where it
+        # is at the emergency level
+        if (self.battery_pct < self.battery_emergency_pct and self.armed and self.kind == "uav"
                 and not self.dyn.on_ground and self.mode.behaviour != "land"):
-            self.set_mode(self.flavour.by_name(self.flavour.land), "Battery critical: landing")
+            self.set_mode(self.flavour.by_name(self.flavour.land), "Battery emergency: landing")
+        elif (self.battery_pct < self.battery_critical_pct and self.armed and self.kind == "uav"
+                and not self.dyn.on_ground and self.mode.behaviour not in ("land", "rtl")):
+            self.set_mode(self.flavour.by_name(self.flavour.rtl), "Battery critical: returning")
         if self.kind != "uav" or not self.armed:
             return
         z = self.position[2]

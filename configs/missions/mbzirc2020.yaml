@@ -9,10 +9,10 @@ arena:
   y: [-30.0, 30.0]
   ceiling: 20.0
 piles:            # MBZIRC 2020 brick catalogue (defaults) is used as it is
-  red:    {position: [-15.0, 15.0], heading_deg: 0}
-  green:  {position: [15.0, 18.0], heading_deg: 0}
-  blue:   {position: [-18.0, -15.0], heading_deg: 0}
-  orange: {position: [18.0, -20.0], heading_deg: 0}
+  red:    {position: [-15.0, 15.0], heading_deg: 0, spares: 3}     # spares: bricks beyond
+  green:  {position: [15.0, 18.0], heading_deg: 0, spares: 2}      # the wall's need, for
+  blue:   {position: [-18.0, -15.0], heading_deg: 0, spares: 1}    # replacing lost ones
+  orange: {position: [18.0, -20.0], heading_deg: 0, spares: 1}
 wall:
   origin: [-5.0, 0.0]
   heading_deg: 0
