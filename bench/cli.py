@@ -1,4 +1,4 @@
-"""`mortar bench table1` and `mortar bench scaling`: the benchmark subcommands."""
+"""`mortar bench table1`, `scaling` and `faults`: the benchmark subcommands."""
 
 from __future__ import annotations
 
@@ -60,6 +60,24 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="markdown file whose scaling section is rewritten (default: print only)")
     s.set_defaults(handler=cmd_scaling)
 
+    f = bsub.add_parser("faults", help="fault campaigns in the SITL mock with recovery on",
+                        description="Seeded runs in the mock on paper_mission1 and "
+                                    "paper_mission2 per fault kind (grasp p=0.2, one drop in "
+                                    "transit with spares, a UAV dying, the UGV dying, 20 %% "
+                                    "packet loss, a 3 s outage, a mixture): complete walls, "
+                                    "slots built against a perfect re-planner, makespan "
+                                    "overhead, re-plans and re-planning time.")
+    f.add_argument("--runs", type=int, default=10, metavar="N", help="runs per kind (default 10)")
+    f.add_argument("--speedup", type=float, default=20.0, help="simulation speed-up (default 20)")
+    f.add_argument("--kinds", metavar="LIST", help="subset of grasp,drop,uav_death,ugv_death,"
+                                                   "loss,outage,mixture")
+    f.add_argument("--missions", metavar="LIST", help="subset of paper_mission1,paper_mission2")
+    f.add_argument("--seed", type=int, default=0, help="first seed (default 0)")
+    f.add_argument("--keep", metavar="DIR", help="keep every run's directory here")
+    f.add_argument("--out", default=None, metavar="MD",
+                   help="markdown file whose faults section is rewritten (default: print only)")
+    f.set_defaults(handler=cmd_faults)
+
 
 def _ints(text: str, flag: str) -> list[int]:
     try:
@@ -96,6 +114,19 @@ def cmd_table1(args: argparse.Namespace) -> int:
                            solvers=_names(args.solvers), command=_command())
     except ValueError as exc:
         raise InputError([Problem("--solvers", str(exc))]) from None
+
+
+def cmd_faults(args: argparse.Namespace) -> int:
+    from bench import faults
+
+    if args.runs < 1:
+        raise InputError([Problem("--runs", f"must be at least 1, got {args.runs}")])
+    try:
+        return faults.main(runs=args.runs, speedup=args.speedup, kinds=_names(args.kinds),
+                           missions=_names(args.missions), out=args.out, seed=args.seed,
+                           keep=args.keep, command=_command())
+    except ValueError as exc:
+        raise InputError([Problem("--kinds", str(exc))]) from None
 
 
 def cmd_scaling(args: argparse.Namespace) -> int:

@@ -41,6 +41,7 @@ class Outcome:
     out: dict[str, str] = field(default_factory=dict)    # vehicles out of the team: why
     out_of_reach: dict[str, str] = field(default_factory=dict)  # bricks given up: why
     recovered: list[str] = field(default_factory=list)   # failures recovered from
+    lost: dict[str, str] = field(default_factory=dict)   # bricks (slots) whose brick was lost
 
 
 def build_runners(plan: Plan, configs: dict[str, AgentConfig], links: dict[str, Link],

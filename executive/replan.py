@@ -329,5 +329,6 @@ class Recoverer:
         out.versions = list(self.versions)
         out.out = {x.id: x.out_reason for x in self.ex.runners if x.out}
         out.recovered = list(self.recovered)
+        out.lost = dict(self.lost)
         if self.replans:
             out.out_of_reach = dict(self.replans[-1].dropped)
