@@ -200,3 +200,33 @@ def test_the_safe_state_when_the_policy_gives_up(mission, plan, tmp_path):
     lines = {line.split(":")[0]: line for line in out.safe_state}
     assert "landed" in lines["uav1"] or "already on the ground" in lines["uav1"]
     assert not result.summary.best_allowed
+
+
+# -- the demo command -------------------------------------------------------------------------
+
+def test_demo_with_faults_exits_3_listing_what_is_missing(tmp_path, capsys):
+    from mortar.cli import main
+
+    faults = tmp_path / "f.yaml"
+    faults.write_text("faults:\n  die: {uav2: 30}\n  seed: 1\n")
+    rc = main(["demo", "--faults", str(faults), "--speedup", str(SPEEDUP), "--flavour", "px4",
+               "--quiet", "-o", str(tmp_path / "demo")])
+    out = capsys.readouterr().out
+    assert rc == 3, out
+    assert "demo: the best the faults allowed — 8 slot(s) missing: B1.3 (needs 2 UAVs" in out
+    assert "re-plan v2" in out and "out: uav2" in out
+    assert (tmp_path / "demo" / "state-1.json").exists()
+
+
+def test_demo_with_a_broken_faults_file_exits_2_without_a_traceback(tmp_path, capsys):
+    from mortar.cli import main
+
+    bad = tmp_path / "f.yaml"
+    bad.write_text("faults:\n  packet_loss: 2\n")
+    assert main(["demo", "--faults", str(bad), "-o", str(tmp_path / "d")]) == 2
+    out = capsys.readouterr().out
+    assert "packet_loss must lie in [0, 1]" in out and "Traceback" not in out
+    bad.write_text("faults: [\n")
+    assert main(["demo", "--faults", str(bad), "-o", str(tmp_path / "d")]) == 2
+    assert "faults file" in capsys.readouterr().out
+    assert main(["demo", "--faults", str(tmp_path / "none.yaml"), "-o", str(tmp_path / "d")]) == 2

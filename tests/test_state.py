@@ -177,3 +177,14 @@ def test_cli_broken_state_file(tmp_path, capsys):
     (tmp_path / "nojson.json").write_text("{")
     assert main(["plan", "--from-state", str(tmp_path / "nojson.json")]) == 2
     assert "cannot parse state" in capsys.readouterr().err
+
+
+def test_gpgp_replans_by_recoordination_among_the_survivors(m2):
+    st = state(m2, t=80.0, placed=("B1.1",), out=("uav2",), ready={"uav1": 95.0},
+               taken={"red": (0,)})
+    plan, result = plan_mission(m2, "gpgp", SolveOptions(trace=True), state=st)
+    senders = {msg["sender"] for msg in result.trace}
+    assert senders == {"uav1", "uav3", "ugv1"}          # the same protocol, survivors only
+    hellos = [m for m in result.trace if m["type"] == "Hello"]
+    assert {h["sender"]: h["payload"]["ready_s"] for h in hellos}["uav1"] == 95.0
+    assert check_plan(m2, plan, st) == []
