@@ -61,13 +61,14 @@ def picked_positions(plan: Plan, finished: dict[str, float]) -> set[tuple[str, i
     return out
 
 
-def carried_brick(runner, plan: Plan, finished: dict[str, float], placed: set[str]
-                  ) -> str | None:
-    """The brick a healthy runner holds: picked up, not placed, and (if the vehicle
-    reports its gripper) still held."""
+def carried_brick(runner, plan: Plan, finished: dict[str, float], placed: set[str],
+                  lost_t: dict[str, float] | None = None) -> str | None:
+    """The brick a healthy runner holds: picked up (after it was last lost), not placed,
+    and (if the vehicle reports its gripper) still held."""
     mine = plan.agents.get(runner.id, {}).get("actions", [])
     for a in mine:
-        if a.action == "PU" and a.id in finished and a.brick not in placed:
+        if a.action == "PU" and a.id in finished and a.brick not in placed \
+                and finished[a.id] > (lost_t or {}).get(a.brick, -1.0):
             grip = runner.link.tel.gripper
             if runner.cfg.gripper.confirm == "gripper_state" and grip is not None \
                     and grip != GRIPPER_HOLDING:
@@ -77,13 +78,20 @@ def carried_brick(runner, plan: Plan, finished: dict[str, float], placed: set[st
 
 
 def live_state(mission, plan: Plan, version: int, t_s: float, runners, finished,
-               pile_taken: set[tuple[str, int]], lost: dict[str, str]) -> MissionState:
+               pile_taken: set[tuple[str, int]], lost: dict[str, str],
+               lost_t: dict[str, float] | None = None) -> MissionState:
     """The executive's knowledge now, as the planner reads it."""
     placed = placed_bricks(finished)
+    held = {r.id: None if r.out else carried_brick(r, plan, finished, placed, lost_t)
+            for r in runners}
+    # a joint brick is carried only while every one of its carriers still holds it
+    for rid, b in list(held.items()):
+        need = set(plan.bricks.get(b, {}).get("agents", [])) if b else set()
+        if b and {x for x, y in held.items() if y == b} != need:
+            held[rid] = None
     agents = []
     for r in runners:
-        carrying = None if r.out else carried_brick(r, plan, finished, placed)
-        agents.append(AgentState(r.id, not r.out, r.position(), t_s, carrying,
+        agents.append(AgentState(r.id, not r.out, r.position(), t_s, held[r.id],
                                  r.out_reason if r.out else ""))
     taken: dict[str, list[int]] = {}
     for colour, k in sorted(pile_taken):
@@ -171,6 +179,7 @@ class Recoverer:
         self.versions: list[tuple[float, Plan]] = [(0.0, executive.plan)]
         self.pile_taken: set[tuple[str, int]] = set()
         self.lost: dict[str, str] = {}
+        self.lost_t: dict[str, float] = {}       # plan clock when each was lost
         self.recovered: list[str] = []
         self.current: Replan | None = None
         self.state: MissionState | None = None
@@ -229,9 +238,14 @@ class Recoverer:
 
     def _taken(self, plan: Plan, brick: str) -> None:
         """A lost brick's pile position is empty now (it was picked up)."""
+        self.lost_t[brick] = self._now()
         info = plan.bricks.get(brick, {})
         if info.get("pile_index", -1) >= 0:
             self.pile_taken.add((info["colour"], int(info["pile_index"])))
+
+    def _now(self) -> float:
+        ex = self.ex
+        return ex.clock.now() - ex.ctx.t0
 
     def _drain(self) -> None:
         """Every runner still in finishes the action it is in and hovers; joint actions
@@ -286,7 +300,7 @@ class Recoverer:
         self.pile_taken |= picked_positions(ex.plan, board.finished)
         version = len(self.versions) + 1
         self.state = live_state(self.replanner.mission, ex.plan, version - 1, t, ex.runners,
-                                board.finished, self.pile_taken, self.lost)
+                                board.finished, self.pile_taken, self.lost, self.lost_t)
         reason = ", ".join(dict.fromkeys(self.reasons)) or "re-plan"
         self.current = Replan(version, t, reason)
         self.current.state_file = self.replanner.start(self.state)

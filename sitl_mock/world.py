@@ -17,7 +17,9 @@ PAIR_SPAN_TOL = 0.30      # m: a 2-carrier brick drops when the carriers' distan
 PLACE_TOL = 0.05          # m: a slot is built right when its brick lies this close
 YAW_TOL_DEG = 10.0        # deg: a slot is built right when its brick lies this well aligned
 MATCH_RADIUS = 0.5        # m: a resting brick this close to a slot of its colour fills it
-IN_TRANSIT_S = 8.0        # s (sim) after the grab: a timed drop happens in transit, not at the pile
+IN_TRANSIT_S = 3.0        # s (sim) after the grab: a timed drop happens in transit, not at the pile
+TRANSIT_HEIGHT_M = 1.5    # ... with the gripping point this high
+TRANSIT_CLEAR_M = 2.5     # ... and this far (horizontally) from every slot
 
 OPEN, CLOSED, HOLDING = 0, 1, 2   # gripper states as reported in NAMED_VALUE_INT "gripper"
 
@@ -265,7 +267,7 @@ class World:
         dt = 0.0 if self._last_t is None else max(0.0, t - self._last_t)
         self._last_t = t
         for b in self.bricks.values():
-            if b.state == "carried" and b.holders and self._falls(b, t, dt):
+            if b.state == "carried" and b.holders and self._falls(b, t, dt, grips):
                 holders = list(b.holders)
                 self._drop(b, t, "fell in transit (injected)")
                 changed.update(holders)
@@ -317,16 +319,28 @@ class World:
             b.centre[2] = (p1[2] + p2[2]) / 2 - b.height / 2
         return changed
 
-    def _falls(self, b: WorldBrick, t: float, dt: float) -> bool:
-        """Does a carried brick fall now (a drop rate per carried second, or a timed drop)?"""
+    def _falls(self, b: WorldBrick, t: float, dt: float, grips=None) -> bool:
+        """Does a carried brick fall now (a drop rate per carried second, or a timed drop —
+        that one in transit: high up and away from the wall)?"""
         for agent in b.holders:
             if agent in self.drop_at and t >= self.drop_at[agent] \
-                    and t - self.gripper(agent).since >= IN_TRANSIT_S:
+                    and t - self.gripper(agent).since >= IN_TRANSIT_S \
+                    and self._in_transit(b, grips or {}):
                 del self.drop_at[agent]
                 return True
         if self.drop_p_per_s and dt > 0:
             return self.drop_rng.random() < 1.0 - (1.0 - self.drop_p_per_s) ** dt
         return False
+
+    def _in_transit(self, b: WorldBrick, grips) -> bool:
+        for agent in b.holders:
+            p = grips.get(agent, (None, 0.0))[0]
+            if p is None or p[2] < TRANSIT_HEIGHT_M:
+                return False
+            if any(math.hypot(p[0] - s.centre[0], p[1] - s.centre[1]) < TRANSIT_CLEAR_M
+                   for s in self.slots):
+                return False
+        return True
 
     def _grip_point_of(self, b: WorldBrick, off: float) -> tuple[float, float]:
         ux, uy = b.axis()
