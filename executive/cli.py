@@ -27,6 +27,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="run the plan clock at the vehicles' rate (from their time_boot_ms), "
                         "e.g. against a SITL running sped up")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
+    p.add_argument("--no-replan", action="store_true",
+                   help="no recovery: the first failure ends in the safe state (default: the "
+                        "mission's recovery policy and re-plans with the plan's solver, when "
+                        "the mission file is known)")
     p.set_defaults(handler=cmd_run)
 
     d = sub.add_parser("demo", help="plan a mission, fly it in the SITL mock, check the wall",
@@ -112,10 +116,15 @@ def cmd_run(args: argparse.Namespace) -> int:
         _say("note: mission file not found or changed since planning: geofence check off, "
              "brick heights 0.2 m")
     clock = VehicleClock() if args.vehicle_clock else WallClock()
+    replanner = None
+    if mission is not None and not args.no_replan:
+        from executive.replan import Replanner
+        replanner = Replanner(mission, plan.solver.get("name", "gpgp"), out_dir=Path(args.output))
     result = fly_plan(plan, configs, clock, Path(args.output),
                       fence_of(mission) if mission else None,
                       heights_of(mission) if mission else None, _say, not args.quiet,
-                      loss_floor_wall_s=0.5 if args.vehicle_clock else 0.0)
+                      loss_floor_wall_s=0.5 if args.vehicle_clock else 0.0,
+                      replanner=replanner, recovery=mission.recovery if replanner else None)
     if result.refused:
         print(f"error: not started — {result.refused}", file=sys.stderr)
         return 2

@@ -183,6 +183,7 @@ class Recoverer:
         self.recovered: list[str] = []
         self.current: Replan | None = None
         self.state: MissionState | None = None
+        self.overrun_version = 0                 # the version an overrun re-plan was made for
 
     @property
     def idle(self) -> bool:
@@ -273,6 +274,9 @@ class Recoverer:
             if all(x.out or x.hovering or x.done for x in self.ex.runners):
                 self._start(t)
             return None
+        if self.phase == "run":
+            self._watch_overrun(t)
+            return None
         if self.phase != "planning":
             return None
         res = self.replanner.poll()
@@ -293,6 +297,27 @@ class Recoverer:
             return ActionFailed("", "", f"re-plan failed: {error}", "internal")
         self._apply(plan, rp, t)
         return None
+
+    def _watch_overrun(self, t: float) -> None:
+        """Optional (recovery.overrun_replan): re-plan once per plan version when the
+        predicted makespan — the plan's, shifted by how late the latest finished action
+        ended — exceeds the plan's by more than recovery.overrun_share."""
+        if not self.policy.overrun_replan or self.overrun_version == len(self.versions):
+            return
+        plan, board = self.ex.plan, self.ex.ctx.board
+        index = plan.action_index()
+        done = [(end, index[a]) for a, end in board.finished.items() if a in index]
+        if not done:
+            return
+        end, last = max(done, key=lambda x: x[0])
+        predicted = plan.metrics.makespan_s + max(0.0, end - last.end_s)
+        if predicted > plan.metrics.makespan_s * (1.0 + self.policy.overrun_share):
+            self.overrun_version = len(self.versions)
+            self._log(t, "", "", "recovery", f"overrun: predicted makespan {predicted:.1f} s "
+                      f"against {plan.metrics.makespan_s:.1f} s planned")
+            self.reasons.append("overrun")
+            self.phase = "drain"
+            self._drain()
 
     def _start(self, t: float) -> None:
         ex = self.ex

@@ -230,3 +230,17 @@ def test_demo_with_a_broken_faults_file_exits_2_without_a_traceback(tmp_path, ca
     assert main(["demo", "--faults", str(bad), "-o", str(tmp_path / "d")]) == 2
     assert "faults file" in capsys.readouterr().out
     assert main(["demo", "--faults", str(tmp_path / "none.yaml"), "-o", str(tmp_path / "d")]) == 2
+
+
+def test_overrun_replans_when_switched_on(mission, plan, tmp_path):
+    # a tiny share: the first action that ends late predicts an overrun -> one re-plan per
+    # version, and the wall is still built
+    m = replace(mission, recovery=replace(mission.recovery, overrun_replan=True,
+                                          overrun_share=0.01))
+    result = fly_in_mock(m, plan, tmp_path, SPEEDUP, "px4", progress=False, say=quiet,
+                         replan="gpgp")
+    reasons = [r.reason for r in result.outcome.replans]
+    assert reasons and all(r == "overrun" for r in reasons)
+    complete, right = wall_verdict(result.summary)
+    assert complete and right
+    no_vehicle_airborne(result)
