@@ -121,12 +121,14 @@ def cmd_faults(args: argparse.Namespace) -> int:
 
     if args.runs < 1:
         raise InputError([Problem("--runs", f"must be at least 1, got {args.runs}")])
-    try:
-        return faults.main(runs=args.runs, speedup=args.speedup, kinds=_names(args.kinds),
-                           missions=_names(args.missions), out=args.out, seed=args.seed,
-                           keep=args.keep, command=_command())
-    except ValueError as exc:
-        raise InputError([Problem("--kinds", str(exc))]) from None
+    kinds = _names(args.kinds)
+    bad = [k for k in kinds or () if k not in faults.KINDS]
+    if bad:
+        raise InputError([Problem("--kinds", f"unknown fault kind(s) {', '.join(bad)} "
+                                             f"(expected {', '.join(faults.KINDS)})")])
+    return faults.main(runs=args.runs, speedup=args.speedup, kinds=kinds,
+                       missions=_names(args.missions), out=args.out, seed=args.seed,
+                       keep=args.keep, command=_command())
 
 
 def cmd_scaling(args: argparse.Namespace) -> int:

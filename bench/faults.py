@@ -149,8 +149,8 @@ def one_run(mission, plan, kind: str, seed: int, speedup: float, makespan: float
 def summarise(rows: list[RunRow], baseline: dict[str, float]) -> str:
     lines = ["| mission | fault | runs | complete walls | slots built / perfect re-planner "
              "| makespan overhead (median) | re-plans (mean) | re-planning time median / worst "
-             "| airborne left | placed twice |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+             "| airborne left | placed twice | runs failed |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for mission in MISSIONS:
         for kind in KINDS:
             rs = [r for r in rows if r.mission == mission and r.kind == kind]
@@ -168,7 +168,8 @@ def summarise(rows: list[RunRow], baseline: dict[str, float]) -> str:
                 + (f"{1000 * statistics.median(times):.0f} / {1000 * max(times):.0f} ms"
                    if times else "–") + " | "
                 f"{sum(len(r.airborne_left) for r in rs)} | "
-                f"{sum(len(r.placed_twice) for r in rs)} |")
+                f"{sum(len(r.placed_twice) for r in rs)} | "
+                f"{sum(bool(r.failure) for r in rs)} |")
     return "\n".join(lines)
 
 
@@ -202,7 +203,13 @@ def main(runs: int = 2, speedup: float = 20.0, kinds: list[str] | None = None,
             f"{base.built}/{base.slots} slots ({base.wall_s:.0f} s wall)")
         for kind in kinds:
             for k in range(runs):
-                row = one_run(mission, plan, kind, seed + k, speedup, baseline[name], out_dir)
+                try:
+                    row = one_run(mission, plan, kind, seed + k, speedup, baseline[name],
+                                  out_dir)
+                except Exception as exc:  # noqa: BLE001 - a crashed run is a failed row
+                    row = RunRow(name, kind, seed + k, False, 0, len(plan.bricks),
+                                 len(plan.bricks), None, 0, [], [], [],
+                                 f"crashed: {type(exc).__name__}: {exc}", 0.0)
                 rows.append(row)
                 done += 1
                 say(f"[{done}/{total}] {name} {kind} seed {seed + k}: "

@@ -120,7 +120,8 @@ class Executive:
                         and (self.recover is None or self.recover.idle)):
                     break
                 pending = [r.next_tick for r in self.runners if not r.done]
-                wait = min(pending) - clock.now()
+                # (none pending: every runner is done while a re-plan is still under way)
+                wait = (min(pending) if pending else clock.now() + 0.02) - clock.now()
                 if wait > 0:
                     clock.sleep(wait)
         except KeyboardInterrupt:
