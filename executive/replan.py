@@ -197,7 +197,10 @@ class Recoverer:
         """None when the failure is taken care of; else the failure (-> safe state)."""
         from executive.recovery import decide
 
-        if r.out:                                    # a retiring vehicle: its part ends
+        if r.out:                                    # a retiring vehicle
+            from executive.runner import RETIRE_GRACE_S
+            if exc.kind == "link_lost" and t - getattr(r, "retired_t", t) < RETIRE_GRACE_S:
+                return None                          # its link may come back: keep trying
             r.done, r.streaming = True, False
             self._log(t, r.id, "", "out", f"[{exc.kind}] {exc.reason}")
             return None

@@ -16,11 +16,14 @@ from executive.events import Board
 from executive.log import ExecLog
 from mavlink_iface import frames, modes
 from mavlink_iface.link import CommandResult, CommandTracker, Link
+from mavlink_iface.telemetry import ON_GROUND
 from planner.agent_config import AgentConfig
 from planner.mission import Recovery
 from planner.plan import Action
 
 STREAM_BEFORE_OFFBOARD_S = 1.2   # s of setpoints streamed before switching to offboard
+RETIRE_GRACE_S = 20.0            # s an out vehicle's link may come back to take its command
+RETIRE_LAND_S = 90.0             # s we watch an out UAV land
 ARM_RETRY_S = 1.0                # s between arming attempts while the vehicle is not ready
 
 
@@ -221,22 +224,32 @@ class Runner:
     def retire(self, command: str, reason: str) -> None:
         """Out of the team: tell the vehicle `command` (LAND / HOLD / "" for nothing)."""
         self.out, self.out_reason = True, reason
+        self.retired_t = self.t
         self.current = self.pending = None
         self.deadline = None
         self._program = self._retire(command)
 
     def _retire(self, command: str) -> Iterator:
+        """Tell the vehicle `command` (retrying while the link comes back, within
+        RETIRE_GRACE_S), then wait (as long) for a UAV to be on the ground."""
         self.take_control(None)
         self.hovering = False
-        if command and self.link.alive(self.now):
-            tout = self.cfg.timeouts
+        tout = self.cfg.timeouts
+        ok = False
+        while command and not ok and self.t - self.retired_t < RETIRE_GRACE_S:
             result = yield from self.poll_command(self.link.mode_tracker(
                 command, tout.command_s, tout.command_retries))
-            self.log("retire", f"{command} {'accepted' if result.ok else 'refused'}")
-        else:
-            self.log("retire", "not commanded (" + ("no link" if command else
-                                                    "its own failsafe acts") + ")")
+            ok = result.ok
+            self.log("retire", f"{command} {'accepted' if ok else 'not confirmed: ' + result.describe()}")
+        if not command:
+            self.log("retire", "not commanded (its own failsafe acts)")
         self.streaming = False
+        tel = self.link.tel
+        while self.cfg.type == "uav" and command == "LAND" and tel.armed \
+                and tel.landed_state != ON_GROUND and self.t - self.retired_t < RETIRE_LAND_S:
+            yield
+        if self.cfg.type == "uav" and (tel.landed_state == ON_GROUND or not tel.armed):
+            self.log("landed")
 
     def prepare(self) -> Iterator:
         return iter(())
