@@ -21,7 +21,7 @@ from dataclasses import dataclass
 from planner.mission import FAILURE_KINDS, RESPONSES, Recovery
 
 DEFAULT_RESPONSES: dict[str, str] = {
-    "grasp_missed": "replan",      # after the retries: that pile brick is skipped
+    "grasp_missed": "replan",      # after the retries (a second miss there: pile brick given up)
     "brick_lost": "replan",        # a spare replaces it, or the slot stays empty
     "link_lost": "replan",         # the vehicle is out; its own failsafe acts
     "mode_lost": "replan",         # its failsafe (or a pilot) took over: not fought

@@ -180,6 +180,7 @@ class Recoverer:
         self.pile_taken: set[tuple[str, int]] = set()
         self.lost: dict[str, str] = {}
         self.lost_t: dict[str, float] = {}       # plan clock when each was lost
+        self.missed: dict[tuple[str, int], int] = {}   # pile position -> grasps missed there
         self.recovered: list[str] = []
         self.current: Replan | None = None
         self.state: MissionState | None = None
@@ -215,9 +216,14 @@ class Recoverer:
         plan, board = self.ex.plan, self.ex.ctx.board
         brick = exc.action.split("/")[2] if exc.action.count("/") == 2 else ""
         if exc.kind == "grasp_missed" and brick in plan.bricks:
-            info = plan.bricks[brick]                # that pile brick is not to be had
-            self.pile_taken.add((info["colour"], int(info["pile_index"])))
-            self.lost[brick] = f"grasp missed at {info['colour']} pile brick {info['pile_index']}"
+            # the brick is likely still there (a gripper fault): try it again once; a
+            # second miss at the same pile position gives that pile brick up
+            info = plan.bricks[brick]
+            spot = (info["colour"], int(info["pile_index"]))
+            self.missed[spot] = self.missed.get(spot, 0) + 1
+            if self.missed[spot] >= 2:
+                self.pile_taken.add(spot)
+                self.lost[brick] = (f"grasp missed twice at {spot[0]} pile brick {spot[1]}")
         if exc.kind == "brick_lost":
             lost = getattr(r, "lost_brick", None) or brick
             if lost:

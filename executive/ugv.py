@@ -6,12 +6,13 @@ from __future__ import annotations
 import math
 from typing import Iterator
 
-from executive.runner import STREAM_BEFORE_OFFBOARD_S, Runner
+from executive.runner import STREAM_BEFORE_OFFBOARD_S, ActionFailed, Runner
 from mavlink_iface.telemetry import GRIPPER_HOLDING, GRIPPER_OPEN
 from planner.plan import Action
 from ugv_iface.follower import Command, DriveLimits, PathFollower, Pose, arm_pose
 
 GRIP_WAIT_S = 3.0
+HOME_DRIVE_S = 120.0       # s the drive home may take before the UGV holds where it is
 
 
 class UgvRunner(Runner):
@@ -55,9 +56,33 @@ class UgvRunner(Runner):
             arm = self.cfg.arm
             offset = arm.offset if arm else (0.0, 0.0)
             yield from self.drive(arm_pose(xy, math.radians(a.yaw_deg), offset))
-        else:
-            yield from self.grip(a.action == "PU", a)
+        elif a.action == "PU":
+            yield from self.pick_up(a)
             self.ctx.board.free(self.id)
+        else:
+            yield from self.grip(False, a)
+            self.ctx.board.free(self.id)
+
+    def pick_up(self, a: Action) -> Iterator:
+        """Grab with the arm; a grasp not confirmed: open, and grab again, up to the
+        mission's `recovery.gripper_retries` times, then escalate (grasp_missed)."""
+        rec = self.ctx.recovery
+        retries = rec.gripper_retries if rec is not None else 0
+        for attempt in range(retries + 1):
+            started = self.now
+            try:
+                yield from self.grip(True, a)
+                return
+            except ActionFailed as exc:
+                if exc.kind != "grasp_missed" or attempt == retries:
+                    raise
+                self.log("retry", f"grasp {attempt + 2}/{retries + 1}: {exc.reason}")
+            g, tout = self.cfg.gripper, self.cfg.timeouts
+            yield from self.poll_command(self.link.gripper_tracker(False, g.instance,
+                                                                   tout.command_s,
+                                                                   tout.command_retries))
+            if self.deadline is not None:         # a retry is not this action overrunning
+                self.deadline += self.now - started
 
     def idle(self) -> Iterator:
         """Wait; if standing near a spot another agent claims or wants, drive out of the way."""
@@ -122,8 +147,16 @@ class UgvRunner(Runner):
         """Plan done: drive home (out of everyone's way) and hold."""
         if not self.actions and not self.armed:
             return
+        if self.expect_mode is None:      # it held before (a re-plan woke it): drive again
+            self.streaming = True
+            yield from self.control_and_arm()
         h = self.cfg.home
-        yield from self.drive(Pose(h[0], h[1], math.radians(self.cfg.home_yaw_deg)))
+        limit = self.now + HOME_DRIVE_S
+        for _ in self.drive(Pose(h[0], h[1], math.radians(self.cfg.home_yaw_deg))):
+            if self.now > limit:
+                self.log("home", f"not reached within {HOME_DRIVE_S:g} s: holding here")
+                break
+            yield
         self.cmd = Command(0.0, 0.0)
         tout = self.cfg.timeouts
         self.take_control(None)

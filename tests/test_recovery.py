@@ -127,7 +127,8 @@ def test_without_retries_a_missed_grasp_is_re_planned_around(mission, plan, tmp_
     out = result.outcome
     assert len(out.replans) == 1 and "grasp_missed" in out.replans[0].reason
     state = json.loads((tmp_path / "state-1.json").read_text())
-    assert state["format"] == "mortar-state/1" and state["lost"]
+    # a first miss at a pile position: the brick is probably still there, tried again
+    assert state["format"] == "mortar-state/1" and not state["lost"]
     complete, right = wall_verdict(result.summary)
     assert complete and right, result.summary.wall
     assert result.summary.bricks_placed_count == 11
