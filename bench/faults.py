@@ -139,6 +139,11 @@ def one_run(mission, plan, kind: str, seed: int, speedup: float, makespan: float
     # a vehicle whose link died is not ours to land: count it only if the mock says so
     out = result.outcome
     dead_links = {a for a, why in out.out.items() if "link" in why}
+    if run_dir is not None and (run_dir / "execution.jsonl").exists():
+        for line in (run_dir / "execution.jsonl").read_text().splitlines():
+            r = json.loads(line)
+            if r["event"] == "out" and "link_lost" in r.get("detail", ""):
+                dead_links.add(r["agent"])
     left = sorted(airborne - dead_links)
     placed_twice += list(s.wall.get("extra", []))
     return RunRow(m.name, kind, seed, complete, built, perfect_bound(m, result, run_dir),

@@ -53,11 +53,13 @@ def responses(policy: Recovery | None) -> dict[str, str]:
 
 
 def decide(kind: str, policy: Recovery | None, replans: int, answers: bool = True,
-           own_failsafe: bool = False) -> Decision:
+           own_failsafe: bool = False, repeats: int = 1) -> Decision:
     """The response to a failure of `kind` after `replans` re-plans so far.
 
     answers: the failing vehicle's link is alive (it can be told to land or hold);
-    own_failsafe: it is in a mode of its own choosing (not fought)."""
+    own_failsafe: it is in a mode of its own choosing (not fought); repeats: how often
+    this vehicle failed this way on this action — a re-plan that keeps the vehicle in is
+    tried once, the second time the vehicle lands and is out."""
     if policy is None:
         return Decision("safe_stop", True, "", "no recovery configured")
     if kind not in DEFAULT_RESPONSES:
@@ -69,6 +71,10 @@ def decide(kind: str, policy: Recovery | None, replans: int, answers: bool = Tru
     if response == "safe_stop":
         return Decision("safe_stop", True, "", f"{kind}: policy says safe_stop")
     tell = answers and not own_failsafe
+    if response == "replan" and repeats >= 2 and kind not in VEHICLE_KINDS:
+        return Decision("land", True, "LAND" if tell else "",
+                        f"{kind} again on the same action: vehicle out (land), re-planning "
+                        "among the others")
     if response == "replan":
         if kind in VEHICLE_KINDS:
             return Decision("replan", True, "LAND" if tell else "",

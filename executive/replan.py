@@ -181,6 +181,7 @@ class Recoverer:
         self.lost: dict[str, str] = {}
         self.lost_t: dict[str, float] = {}       # plan clock when each was lost
         self.missed: dict[tuple[str, int], int] = {}   # pile position -> grasps missed there
+        self.repeats: dict[tuple, int] = {}      # (agent, kind, action) -> failures
         self.recovered: list[str] = []
         self.current: Replan | None = None
         self.state: MissionState | None = None
@@ -203,10 +204,13 @@ class Recoverer:
             if exc.kind == "link_lost" and t - getattr(r, "retired_t", t) < RETIRE_GRACE_S:
                 return None                          # its link may come back: keep trying
             r.done, r.streaming = True, False
+            self.ex.ctx.board.positions.pop(r.id, None)
             self._log(t, r.id, "", "out", f"[{exc.kind}] {exc.reason}")
             return None
+        key = (r.id, exc.kind, exc.action)
+        self.repeats[key] = self.repeats.get(key, 0) + 1
         d = decide(exc.kind, self.policy, len(self.replans), r.link.alive(),
-                   exc.kind == "mode_lost")
+                   exc.kind == "mode_lost", self.repeats[key])
         if d.response == "safe_stop":
             return exc
         self._log(t, r.id, exc.action, "failed", f"[{exc.kind}] {exc.reason}")

@@ -130,7 +130,7 @@ class Runner:
         self.check_mode()
         self.check_payload()
         pos = self.position()
-        if pos is not None:
+        if pos is not None and not self.out:        # an out vehicle claims no space
             self.ctx.board.positions[self.id] = pos
         if self._program is None:
             self._program = self.program()

@@ -74,6 +74,8 @@ def test_every_kind_has_a_default_response():
     assert decide("internal", policy, 0).response == "safe_stop"
     assert decide("brick_lost", policy, policy.max_replans).response == "safe_stop"
     assert decide("brick_lost", None, 0).response == "safe_stop"
+    again = decide("timeout", policy, 0, repeats=2)           # the same action again
+    assert again.response == "land" and again.agent_out
 
 
 def test_mission_overrides_a_response(mission):
@@ -209,7 +211,7 @@ def test_demo_with_faults_exits_3_listing_what_is_missing(tmp_path, capsys):
     from mortar.cli import main
 
     faults = tmp_path / "f.yaml"
-    faults.write_text("faults:\n  die: {uav2: 30}\n  seed: 1\n")
+    faults.write_text("faults:\n  die: {uav2: 12}\n  seed: 1\n")
     rc = main(["demo", "--faults", str(faults), "--speedup", str(SPEEDUP), "--flavour", "px4",
                "--quiet", "-o", str(tmp_path / "demo")])
     out = capsys.readouterr().out
