@@ -146,7 +146,10 @@ def one_run(mission, plan, kind: str, seed: int, speedup: float, makespan: float
                 dead_links.add(r["agent"])
     left = sorted(airborne - dead_links)
     placed_twice += list(s.wall.get("extra", []))
-    return RunRow(m.name, kind, seed, complete, built, perfect_bound(m, result, run_dir),
+    # a brick that fell into its slot counts as built for the world, not for the log: the
+    # bound is never below what was built
+    return RunRow(m.name, kind, seed, complete, built,
+                  max(built, perfect_bound(m, result, run_dir)),
                   len(plan.bricks), max(ends) if ends else None, len(out.replans),
                   [r.planning_s for r in out.replans], left, placed_twice, s.failure, wall_s)
 
