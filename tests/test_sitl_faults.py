@@ -154,3 +154,28 @@ def test_faults_from_yaml(tmp_path):
         Faults.from_dict({"packet_los": 0.1})
     with pytest.raises(ValueError):
         Faults(packet_loss=2.0)
+
+
+def test_battery_failsafe_returns_home_at_critical_and_lands_at_emergency(mission1):
+    # the vehicle object alone (no link): in the air, then the battery crosses 7 % and 5 %
+    sim = sim_with(mission1, battery_drain_x=1.0)
+    v = sim.vehicle("uav1")
+    v.armed = True
+    v.dyn.z = v.home[2] + 5.0
+    v.battery_pct = 6.5
+    v._failsafes(100.0)
+    assert v.mode.behaviour == "rtl"
+    v.battery_pct = 4.5
+    v._failsafes(101.0)
+    assert v.mode.behaviour == "land"
+
+
+def test_battery_drain_multiplier(mission1):
+    sim = sim_with(mission1, battery_drain_x=10.0)
+    v = sim.vehicle("uav1")
+    v.armed = True
+    v.dyn.z = v.home[2] + 5.0
+    before = v.battery_pct
+    v.step(1.0, 1.0)
+    # 20 min of hover endurance, 10x faster: 100 % / 120 s
+    assert before - v.battery_pct == pytest.approx(100.0 / 120.0, rel=0.05)
