@@ -364,6 +364,9 @@ class Recoverer:
         board.requests.clear()
         ex.plan = plan
         self.versions.append((t, plan))
+        if self.replanner.out_dir is not None:         # every version beside its state
+            from planner.plan import write_plan
+            write_plan(plan, Path(self.replanner.out_dir) / f"plan-{rp.version}.json")
         self._log(t, "", "", "replan", rp.line())
         ex.say("re-plan " + rp.line())
         for b, why in sorted(rp.dropped.items()):

@@ -22,6 +22,7 @@ class ActionResult:
     start_s: float | None
     end_s: float | None
     status: str                        # done | failed | started | not_started | superseded
+    earlier: tuple = ()                # (start, end) of attempts given up (a re-plan came)
 
     @property
     def delay_s(self) -> float | None:
@@ -70,9 +71,12 @@ class Summary:
 
     def executed_entries(self) -> list[dict]:
         """Executed actions in the form planner.gantt.draw_gantt takes."""
-        return [{"agent": a.agent, "action": a.action, "brick": a.brick, "id": a.id,
-                 "start_s": a.start_s, "end_s": a.end_s}
-                for a in self.actions if a.start_s is not None and a.end_s is not None]
+        out = [{"agent": a.agent, "action": a.action, "brick": a.brick, "id": a.id,
+                "start_s": s, "end_s": e, "given_up": True}
+               for a in self.actions for s, e in a.earlier]
+        return out + [{"agent": a.agent, "action": a.action, "brick": a.brick, "id": a.id,
+                       "start_s": a.start_s, "end_s": a.end_s}
+                      for a in self.actions if a.start_s is not None and a.end_s is not None]
 
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -91,15 +95,24 @@ def summarise(plan: Plan, records: list[Record], failure: str = "",
     starts: dict[str, float] = {}
     ends: dict[str, float] = {}
     failed: set[str] = set()
+    tries: dict[str, list[list]] = {}        # action id -> [start, end] per attempt
     for r in records:
         if not r.action:
             continue
         if r.event == "start":
-            starts.setdefault(r.action, r.t)
+            if r.action in starts and r.action not in ends:
+                failed.discard(r.action)         # tried again under a new plan version
+            starts[r.action] = starts.get(r.action, r.t) if r.action not in tries else r.t
+            tries.setdefault(r.action, []).append([r.t, None])
         elif r.event == "done":
             ends[r.action] = r.t
-        elif r.event == "failed":
-            failed.add(r.action)
+            if tries.get(r.action):
+                tries[r.action][-1][1] = r.t
+        elif r.event in ("failed", "aborted"):
+            if r.event == "failed":
+                failed.add(r.action)
+            if tries.get(r.action) and tries[r.action][-1][1] is None:
+                tries[r.action][-1][1] = r.t
     results = []
     versions = versions or [(0.0, plan)]
     last = versions[-1][1]
@@ -112,8 +125,10 @@ def summarise(plan: Plan, records: list[Record], failure: str = "",
         status = ("done" if a.id in ends else "failed" if a.id in failed
                   else "started" if a.id in starts
                   else "not_started" if a.id in current else "superseded")
+        earlier = tuple((s, e) for s, e in tries.get(a.id, [])
+                        if e is not None and not (a.id in ends and e == ends[a.id]))
         results.append(ActionResult(a.id, a.agent, a.action, a.brick, a.start_s, a.end_s,
-                                    starts.get(a.id), ends.get(a.id), status))
+                                    starts.get(a.id), ends.get(a.id), status, earlier))
     placed = sorted({a.brick for a in results if a.action == "PD" and a.status == "done"})
     all_done = bool(results) and all(a.status == "done" for a in results if a.id in current)
     makespan = max((a.end_s for a in results if a.end_s is not None), default=None)

@@ -66,8 +66,8 @@ def draw_gantt(plan: Plan, path: str | Path, executed: list[dict[str, Any]] | No
                  for k, v in enumerate(versions)]
     for k, (shown, t_from, t_to) in enumerate(spans[1:], start=2):
         ax.axvline(t_from, color="#aa0000", linestyle="--", linewidth=0.8)
-        ax.text(t_from, len(agents) - 0.45, f" v{k}: {versions[k - 1][2]}"[:60], color="#aa0000",
-                fontsize=6, va="top", ha="left", rotation=0, clip_on=True)
+        ax.text(t_from, -0.75 + 0.12 * (k % 2), f" v{k}: {versions[k - 1][2]}"[:60],
+                color="#aa0000", fontsize=6, va="bottom", ha="left", clip_on=False)
     for shown, t_from, t_to in spans:
         for agent, entry in shown.agents.items():
             y = row[agent] + (height / 2 + 0.02 if executed else 0)
@@ -97,7 +97,9 @@ def draw_gantt(plan: Plan, path: str | Path, executed: list[dict[str, Any]] | No
             y = row[e["agent"]] - height / 2 - 0.02
             ax.broken_barh([(e["start_s"], e["end_s"] - e["start_s"])], (y - height / 2, height),
                            facecolors=COLOURS.get(e["action"], "grey"), edgecolors="black",
-                           linewidth=0.4, hatch="//", alpha=0.85)
+                           linewidth=0.4, hatch="//", alpha=0.3 if e.get("given_up") else 0.85)
+    if len(spans) > 1:
+        ax.set_ylim(-0.85, len(agents) - 0.4)
     ax.set_yticks(range(len(agents)))
     labels = list(reversed(agents))
     if executed:
