@@ -28,8 +28,8 @@ DEFAULT_RESPONSES: dict[str, str] = {
     "vehicle_lost": "replan",
     "battery_low": "land",
     "timeout": "replan",           # the vehicle stays in: hover, then the new plan
-    "settle_failed": "land",
-    "command_rejected": "land",
+    "settle_failed": "replan",     # once; the same again on that action: land
+    "command_rejected": "replan",  # an ACK lost on a lossy link is common: once, then land
     "internal": "safe_stop",       # a bug of ours: stop everything
 }
 VEHICLE_KINDS = ("link_lost", "mode_lost", "vehicle_lost", "battery_low")
