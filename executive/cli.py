@@ -28,6 +28,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "e.g. against a SITL running sped up")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     add_view_flags(p)
+    p.add_argument("--no-replan", action="store_true",
+                   help="no recovery: the first failure ends in the safe state (default: the "
+                        "mission's recovery policy and re-plans with the plan's solver, when "
+                        "the mission file is known)")
     p.set_defaults(handler=cmd_run)
 
     d = sub.add_parser("demo", help="plan a mission, fly it in the SITL mock, check the wall",
@@ -50,6 +54,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_view_flags(d)
     from sitl_mock.cli import add_realism_args
     add_realism_args(d)
+    d.add_argument("--faults", default=None, metavar="FILE",
+                   help="fault settings for the mock (the same YAML as `mortar sitl --faults`)")
+    d.add_argument("--no-replan", action="store_true",
+                   help="no recovery: the first failure ends in the safe state (as before)")
     d.set_defaults(handler=cmd_demo)
 
 
@@ -154,13 +162,18 @@ def cmd_run(args: argparse.Namespace) -> int:
     elif refuse_unsafe(plan, mission, configs, args.plan):
         return 2
     clock = VehicleClock() if args.vehicle_clock else WallClock()
+    replanner = None
+    if mission is not None and not args.no_replan:
+        from executive.replan import Replanner
+        replanner = Replanner(mission, plan.solver.get("name", "gpgp"), out_dir=Path(args.output))
     view = _open_view(args, plan, mission)
     try:
         result = fly_plan(plan, configs, clock, Path(args.output),
                           fence_of(mission) if mission else None,
                           heights_of(mission) if mission else None, _say, not args.quiet,
                           loss_floor_wall_s=SPEDUP_LOSS_FLOOR_WALL_S if args.vehicle_clock else 0.0,
-                          view=view)
+                          view=view, replanner=replanner,
+                          recovery=mission.recovery if replanner else None)
         code = _print_run(result)
         if view is not None:
             view.linger(args.view_linger, _say)
@@ -203,4 +216,5 @@ def cmd_demo(args: argparse.Namespace) -> int:
         return 2
     return run_demo(args.mission, Path(args.output), speedup=args.speedup,
                     flavour=args.flavour, solver=args.solver, progress=not args.quiet,
-                    say=_say, view=args.view, view_linger=args.view_linger, realism=realism)
+                    say=_say, view=args.view, view_linger=args.view_linger, realism=realism,
+                    faults_file=args.faults, replan=not args.no_replan)

@@ -7,13 +7,14 @@ import math
 from typing import Iterator
 
 from executive import geofence
-from executive.runner import STREAM_BEFORE_OFFBOARD_S, Runner
+from executive.runner import STREAM_BEFORE_OFFBOARD_S, ActionFailed, Runner
 from mavlink_iface.telemetry import GRIPPER_HOLDING, GRIPPER_OPEN
 from planner.plan import Action
 from planner.wall import SLOT_TOL_M
 from ugv_iface.follower import Command, DriveLimits, PathFollower, Pose, arm_pose
 
 GRIP_WAIT_S = 3.0
+HOME_DRIVE_S = 120.0       # s the drive home may take before the UGV holds where it is
 
 
 class UgvRunner(Runner):
@@ -23,6 +24,9 @@ class UgvRunner(Runner):
         self.limits = DriveLimits(c.v_max, c.a_max, c.j_max, c.yaw_rate_max)
         self.cmd = Command(0.0, 0.0)
         self.armed = False
+
+    def stop_motion(self) -> None:
+        self.cmd = Command(0.0, 0.0)
 
     def send_setpoint(self) -> None:
         # ENU yaw rate (counter-clockwise) -> NED yaw rate (clockwise)
@@ -55,9 +59,33 @@ class UgvRunner(Runner):
             arm = self.cfg.arm
             offset = arm.offset if arm else (0.0, 0.0)
             yield from self.drive(arm_pose(xy, math.radians(a.yaw_deg), offset))
-        else:
-            yield from self.grip(a.action == "PU", a)
+        elif a.action == "PU":
+            yield from self.pick_up(a)
             self.ctx.board.free(self.id)
+        else:
+            yield from self.grip(False, a)
+            self.ctx.board.free(self.id)
+
+    def pick_up(self, a: Action) -> Iterator:
+        """Grab with the arm; a grasp not confirmed: open, and grab again, up to the
+        mission's `recovery.gripper_retries` times, then escalate (grasp_missed)."""
+        rec = self.ctx.recovery
+        retries = rec.gripper_retries if rec is not None else 0
+        for attempt in range(retries + 1):
+            started = self.now
+            try:
+                yield from self.grip(True, a)
+                return
+            except ActionFailed as exc:
+                if exc.kind != "grasp_missed" or attempt == retries:
+                    raise
+                self.log("retry", f"grasp {attempt + 2}/{retries + 1}: {exc.reason}")
+            g, tout = self.cfg.gripper, self.cfg.timeouts
+            yield from self.poll_command(self.link.gripper_tracker(False, g.instance,
+                                                                   tout.command_s,
+                                                                   tout.command_retries))
+            if self.deadline is not None:         # a retry is not this action overrunning
+                self.deadline += self.now - started
 
     def idle(self) -> Iterator:
         """Wait; if standing near a spot another agent claims or wants, drive out of the way."""
@@ -121,7 +149,8 @@ class UgvRunner(Runner):
                 if self.now > end:
                     raise self.fail(f"{'grasp' if grab else 'release'} not confirmed: arm "
                                     f"gripper reports {self.link.tel.gripper} after "
-                                    f"{planned + GRIP_WAIT_S:g} s")
+                                    f"{planned + GRIP_WAIT_S:g} s",
+                                    "grasp_missed" if grab else "command_rejected")
                 yield
         else:                        # no grasp sensor: give the arm its planned time
             end = self.now + planned
@@ -131,10 +160,18 @@ class UgvRunner(Runner):
 
     def finish(self) -> Iterator:
         """Plan done: drive home (out of everyone's way) and hold."""
-        if not self.actions:
+        if not self.actions and not self.armed:
             return
+        if self.expect_mode is None:      # it held before (a re-plan woke it): drive again
+            self.streaming = True
+            yield from self.control_and_arm()
         h = self.cfg.home
-        yield from self.drive(Pose(h[0], h[1], math.radians(self.cfg.home_yaw_deg)))
+        limit = self.now + HOME_DRIVE_S
+        for _ in self.drive(Pose(h[0], h[1], math.radians(self.cfg.home_yaw_deg))):
+            if self.now > limit:
+                self.log("home", f"not reached within {HOME_DRIVE_S:g} s: holding here")
+                break
+            yield
         self.cmd = Command(0.0, 0.0)
         tout = self.cfg.timeouts
         self.take_control(None)

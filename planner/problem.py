@@ -11,7 +11,7 @@ after it ends (a joint option: the longest of its carriers').
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from itertools import combinations
 
 from planner import domain
@@ -95,6 +95,7 @@ class Problem:
     @property
     def model(self) -> str:
         return "zones" if self.zones else "chain"
+    ready: dict[str, float] = field(default_factory=dict)   # agent -> earliest start (state)
 
     @property
     def q_max(self) -> float:

@@ -122,6 +122,7 @@ class Evaluator:
         self.option_quality = [[o.quality for o in b.options] for b in problem.bricks]
         self.option_cost = [[o.cost for o in b.options] for b in problem.bricks]
         self.n_agents = len(problem.agents)
+        self.ready = [float(problem.ready.get(a.id, 0.0)) for a in problem.agents]
         norm = problem.normalisers
         c = problem.criteria
         self.wq = c.alpha / norm.q_max if norm.q_max > 0 else 0.0
@@ -174,7 +175,7 @@ class Evaluator:
 
     def run(self, choice: Sequence[int], order: Sequence[int] | None = None):
         """(ends per brick, when each agent is free at the end)."""
-        free = [0.0] * self.n_agents
+        free = self.start_free()
         if not self.zoned:
             ends: list[tuple[float, float, float, float]] = []
             for k, o in enumerate(choice):
@@ -185,6 +186,10 @@ class Evaluator:
         for k in (range(len(choice)) if order is None else order):
             out[k] = self.advance(k, choice[k], free, out, cal)
         return out, free
+
+    def start_free(self) -> list[float]:
+        """When each agent is first free: its ready time (0 for a fresh mission)."""
+        return list(self.ready)
 
     def advance(self, k: int, o: int, free: list[float],
                 ends: Sequence[tuple[float, float, float, float]],

@@ -58,7 +58,7 @@ class Search:
         if ev.zoned:
             self._load_zoned()
             return
-        free = [0.0] * ev.n_agents
+        free = ev.start_free()
         self.free_before: list[tuple[float, ...]] = []
         self.ends: list[tuple[float, float, float, float]] = []
         self.max_before: list[float] = []
@@ -95,7 +95,7 @@ class Search:
         self.position = [0] * self.n
         for p, k in enumerate(order):
             self.position[k] = p
-        free = [0.0] * ev.n_agents
+        free = ev.start_free()
         cal = ev.new_calendars()
         ends: list = [None] * self.n
         self.snapshots = []
@@ -243,7 +243,7 @@ def eft_market(ev: Evaluator, allowed: Allowed | None = None,
     Returns the allocation and, per brick, the finish time each allowed option would
     have had (given the bricks before it)."""
     allowed = _allowed(ev, allowed)
-    free = [0.0] * ev.n_agents
+    free = ev.start_free()
     ends: list = []
     choice: list[int] = []
     finish: list[dict[int, float]] = []
@@ -267,7 +267,7 @@ def auction(ev: Evaluator, tie_weight: float = 0.0, improve_passes: int = 1,
     finish; then `improve_passes` sweeps of single-brick F-improving changes (among the
     allowed options)."""
     allowed = _allowed(ev, allowed)
-    free = [0.0] * ev.n_agents
+    free = ev.start_free()
     ends: list = []
     choice: list[int] = []
     mk = 0.0
@@ -424,7 +424,7 @@ def list_schedule(ev: Evaluator, allowed: Allowed | None = None, rule: str = "fi
             for i, _a, _d in lst:
                 succ[i].add(k)
     ready = [k for k in range(n) if waiting[k] == 0]
-    free = [0.0] * ev.n_agents
+    free = ev.start_free()
     ends: list = [None] * n
     cal = ev.new_calendars()
     choice = [0] * n

@@ -61,13 +61,14 @@ def local_tasks(shared: Problem, choice: Sequence[int], me: str) -> list[LocalTa
 
 
 def schedule(tasks: Sequence[LocalTask], known: Mapping[Key, float],
-             partner_ready: Mapping[str, float]) -> LocalSchedule:
+             partner_ready: Mapping[str, float], start: float = 0.0) -> LocalSchedule:
     """Earliest start of every action given other agents' commitments (`known`: end of
-    (brick, action)) and the partners' ready times of joint bricks (unknown: 0)."""
+    (brick, action)) and the partners' ready times of joint bricks (unknown: 0); the agent
+    is free from `start` (its ready time when re-planning from a state)."""
     starts: dict[str, tuple[float, float, float, float]] = {}
     ends: dict[str, tuple[float, float, float, float]] = {}
     ready: dict[str, float] = {}
-    free = 0.0
+    free = start
     for task in tasks:
         t = free
         if task.joint:
@@ -115,8 +116,8 @@ def schedule_zoned(ev: Evaluator, choice: Sequence[int], order: Sequence[int] | 
     agent_index = {a.id: n for n, a in enumerate(problem.agents)}
     mine_i = agent_index[me]
     cal = ev.new_calendars()
-    free = [0.0] * ev.n_agents
-    my_free = 0.0
+    free = ev.start_free()
+    my_free = free[mine_i]                 # my ready time (0 for a fresh mission)
     ends: list = [None] * len(problem.bricks)
     starts_out: dict[str, tuple[float, float, float, float]] = {}
     ends_out: dict[str, tuple[float, float, float, float]] = {}
