@@ -17,7 +17,7 @@ from pathlib import Path
 
 from planner.fields import InputError, Problem as FieldProblem, Reader, join
 from planner.mission import Mission
-from planner.problem import FlatBrick, Problem
+from planner.problem import FlatBrick, Precedence, Problem
 from planner.wall import pile_size
 
 FORMAT = "mortar-state/1"
@@ -178,6 +178,17 @@ def restrict(problem: Problem, state: MissionState, mission: Mission) -> Restric
                         if p.frm[0] in ids and p.to[0] in ids
                         and not (p.to[0] in carried and p.to[1] in ("GP", "PU"))
                         and order[p.frm[0]] < order[p.to[0]])
+    # a carrier places the brick it holds before it takes any other: every brick it could
+    # take waits for that placement (a precedence every solver and the checker honour;
+    # it may also hold back another agent's brick by that much — the price of one rule)
+    firsts = []
+    for b in final:
+        if b.id not in carried or b.order > -10 ** 5:     # not placeable now: handled above
+            continue
+        for x in final:
+            if x.id != b.id and any(carriers[b.id] & set(o.agents) for o in x.options):
+                firsts.append(Precedence((b.id, "PD"), (x.id, "GP"), 0.0, "carried"))
+    precedences = precedences + tuple(firsts)
     agents = tuple(a for a in problem.agents if a.id not in out_agents)
     ready = {a.id: max(state.t_s, st.ready_s) for a in agents
              if (st := state.agent(a.id)) is not None}

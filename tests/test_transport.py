@@ -64,7 +64,8 @@ def test_in_process_counts_bytes_on_the_wire():
     t.register("b", got.append)
     t.broadcast(Hello("a", "uav", 1))
     assert t.poll() == 1 and got == [Hello("a", "uav", 1)]
-    assert t.bytes == len(b'{"sender":"a","agent_type":"uav","carry_capacity":1,"type":"Hello"}')
+    assert t.bytes == len(b'{"sender":"a","agent_type":"uav","carry_capacity":1,"ready_s":0.0,'
+                          b'"type":"Hello"}')
 
 
 # ---------------------------------------------------------------- Zenoh, agents in threads
