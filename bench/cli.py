@@ -60,6 +60,14 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="markdown file whose scaling section is rewritten (default: print only)")
     s.set_defaults(handler=cmd_scaling)
 
+    q = bsub.add_parser("sitl-load", help="the SITL mock's process CPU, idle and streaming",
+                        description="Process CPU of the mock idle (no client, 1x) and with the "
+                                    "team armed and streaming (10x), side by side.")
+    q.add_argument("mission", nargs="?", default="configs/missions/paper_mission2.yaml")
+    q.add_argument("--seconds", type=float, default=10.0, help="wall seconds per run")
+    q.add_argument("--out", default=None, metavar="MD", help="e.g. docs/BENCHMARKS.md")
+    q.set_defaults(handler=cmd_sitl_load)
+
 
 def _ints(text: str, flag: str) -> list[int]:
     try:
@@ -119,3 +127,11 @@ def cmd_scaling(args: argparse.Namespace) -> int:
                             command=_command())
     except ValueError as exc:
         raise InputError([Problem("--solvers", str(exc))]) from None
+
+
+def cmd_sitl_load(args: argparse.Namespace) -> int:
+    from bench import sitl_load
+
+    if not args.seconds > 0:
+        raise InputError([Problem("--seconds", f"must be positive, got {args.seconds}")])
+    return sitl_load.main(args.mission, args.seconds, args.out, _command())

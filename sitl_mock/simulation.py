@@ -20,6 +20,9 @@ from sitl_mock.world import World, WorldReport
 
 log = logging.getLogger(__name__)
 
+MAX_SLEEP_S = 0.25        # wall: the loop notices stop() at least this often
+IDLE_STEP_WALL_S = 0.1    # wall: how often an idle simulation catches its clock up
+
 
 @dataclass(frozen=True)
 class Connection:
@@ -62,6 +65,8 @@ class Simulation:
         self.error: BaseException | None = None
         self.busy_s = 0.0          # wall seconds spent working (not waiting in select)
         self.steps = 0
+        self.wakeups = 0
+        self._active = True
         self._started_wall: float | None = None
         ports = ports or {}
         try:
@@ -162,16 +167,19 @@ class Simulation:
     def _run(self) -> None:
         try:
             self._started_wall = time.monotonic()
+            socks = list(self.endpoints.values())
             while not self._stop.is_set():
                 t0 = time.monotonic()
                 with self.lock:
                     self._iterate()
-                    wake = min((v.streams.next_due() for v in self.vehicles.values()),
-                               default=math.inf)
+                    wake = self._next_wake()
                 self.busy_s += time.monotonic() - t0
-                timeout = max(0.0, min(0.002, wake - time.monotonic()))
+                # sleep until something is due: a stream, a physics step, a delayed datagram,
+                # a mission re-request -- or a datagram arrives (select wakes on it)
+                timeout = min(MAX_SLEEP_S, max(0.0, wake - time.monotonic()))
+                self.wakeups += 1
                 try:
-                    select.select(list(self.endpoints.values()), [], [], timeout)
+                    select.select(socks, [], [], timeout)
                 except (OSError, ValueError):
                     if self._stop.is_set():
                         break
@@ -181,6 +189,40 @@ class Simulation:
             log.exception("the simulation thread stopped")
             raise
 
+    def active(self) -> bool:
+        """Something moves or someone listens: physics then runs at dt.  Otherwise (no
+        client, every vehicle disarmed and at rest, no brick carried) nothing can change but
+        the battery's linear drain, so the clock is caught up in one step per wake-up."""
+        if any(ep_has_peers(ep) for ep in self.endpoints.values()):
+            return True
+        for v in self.vehicles.values():
+            if v.armed or any(abs(x) > 1e-9 for x in v.velocity) \
+                    or abs(getattr(v.dyn, "yaw_speed", 0.0)) > 1e-9:
+                return True
+            if v.kind == "uav" and not v.dyn.on_ground:
+                return True
+        return any(b.state == "carried" or b.holders for b in self.world.bricks.values())
+
+    def _next_wake(self) -> float:
+        """Wall time (monotonic) of the next thing due."""
+        now = time.monotonic()
+        speedup = self.clock.speedup
+        if self._active:
+            wake = now + max(0.0, self._t + self.dt - self.clock.now()) / speedup
+        else:
+            wake = now + IDLE_STEP_WALL_S
+        for v in self.vehicles.values():
+            if ep_has_peers(v.endpoint):
+                wake = min(wake, v.streams.next_due())
+            up = v.mission.upload
+            if up is not None:
+                wake = min(wake, up.deadline)
+        for ep in self.endpoints.values():
+            for heap in (ep._delayed_in, ep._delayed_out):
+                if heap:
+                    wake = min(wake, heap[0][0])
+        return wake
+
     def _iterate(self) -> None:
         for port, ep in self.endpoints.items():
             msgs = ep.receive()
@@ -188,12 +230,16 @@ class Simulation:
                 for v in self._by_endpoint[port]:
                     v.handle(m)
         target = self.clock.now()
-        steps = 0
-        while self._t + self.dt <= target and steps < 50:
-            self._step(self._t + self.dt, self.dt)
-            steps += 1
-        if steps == 50:           # far behind (a stall): do not try to catch up in small steps
-            self._step(target, max(self.dt, target - self._t))
+        self._active = self.active()
+        if self._active:
+            steps = 0
+            while self._t + self.dt <= target and steps < 50:
+                self._step(self._t + self.dt, self.dt)
+                steps += 1
+            if steps == 50:       # far behind (a stall): do not try to catch up in small steps
+                self._step(target, max(self.dt, target - self._t))
+        elif target > self._t:    # at rest: one step to now (see active())
+            self._step(target, target - self._t)
         now_wall = time.monotonic()
         for v in self.vehicles.values():
             if ep_has_peers(v.endpoint):
