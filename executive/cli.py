@@ -111,7 +111,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     result = fly_plan(plan, configs, clock, Path(args.output),
                       fence_of(mission) if mission else None,
                       heights_of(mission) if mission else None, _say, not args.quiet,
-                      loss_floor_wall_s=0.5 if args.vehicle_clock else 0.0)
+                      loss_floor_wall_s=0.5 if args.vehicle_clock else 0.0, mission=mission)
     if result.refused:
         print(f"error: not started — {result.refused}", file=sys.stderr)
         return 2

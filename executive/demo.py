@@ -57,7 +57,8 @@ def fly_in_mock(mission, plan, out_dir: Path | None, speedup: float = 5.0,
         def report() -> dict:
             return sim.world_report().to_dict()
         return fly_plan(plan, configs, sim.clock, out_dir, fence_of(mission), heights_of(mission),
-                        say, progress, report, loss_floor_wall_s=LOSS_FLOOR_WALL_S)
+                        say, progress, report, loss_floor_wall_s=LOSS_FLOOR_WALL_S,
+                        mission=mission)
 
 
 def run_demo(mission_path: str | None, out_dir: Path, speedup: float = 5.0,

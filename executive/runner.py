@@ -41,6 +41,8 @@ class Context:
     configs: dict[str, AgentConfig]
     brick_heights: dict[str, float] = field(default_factory=dict)   # colour -> m
     t0: float = 0.0                                                  # clock time of plan t=0
+    zones: object | None = None          # planner.zones.ZoneModel of the mission, if known
+    locate_s: float = 0.0                # the plan's time to locate a brick at the pile
 
     def height(self, colour: str) -> float:
         return self.brick_heights.get(colour, 0.2)

@@ -12,7 +12,9 @@ from __future__ import annotations
 import math
 from typing import Iterator
 
-from executive.runner import STREAM_BEFORE_OFFBOARD_S, Runner, action_timeout
+from executive.airspace import Lease, disc, path
+from executive.leasing import Leasing
+from executive.runner import STREAM_BEFORE_OFFBOARD_S, Runner
 from executive.trajectory import Limits, Motion, State, plan_motion
 from mavlink_iface import frames
 from mavlink_iface.telemetry import GRIPPER_HOLDING, IN_AIR, ON_GROUND, TAKEOFF
@@ -26,7 +28,7 @@ GRASP_WAIT_S = 3.0         # for the gripper to report holding
 TAKEOFF_TOL_M = 0.3
 
 
-class UavRunner(Runner):
+class UavRunner(Leasing, Runner):
     def __init__(self, *args, **kwargs):
         super().__init__(*args, **kwargs)
         c = self.cfg
@@ -113,53 +115,90 @@ class UavRunner(Runner):
                                 f"no position while settling {what}")
             yield
 
-    # -- airspace --------------------------------------------------------------------------
-    def claim(self, xy) -> Iterator:
-        """Wait (out of others' way) until the column at `xy` is ours."""
-        board = self.ctx.board
-        if not board.claim(self.id, xy, self.brick):
-            self.log("wait", f"for airspace at ({xy[0]:.1f}, {xy[1]:.1f})")
-            since = self.now
-            # waiting for another vehicle is a dependency, not this action overrunning: it
-            # has its own limit and does not eat into the action's timeout
-            limit = (action_timeout(self.current, self.cfg) if self.current
-                     else self.cfg.timeouts.action_margin_s)
-            while not board.claim(self.id, xy, self.brick):
-                if self.now - since > limit:
-                    raise self.fail(f"waited {self.now - since:.1f} s for airspace at "
-                                    f"({xy[0]:.1f}, {xy[1]:.1f}) (limit {limit:.1f} s)")
-                yield from self.idle()
-            if self.deadline is not None:
-                self.deadline += self.now - since
+    # -- airspace (leases, executive/airspace.py) ------------------------------------------
+    def here(self) -> tuple[float, float, float]:
+        if self.sp is not None:
+            return self.sp.pos
+        return self.position() or tuple(self.cfg.home)
 
-    def free(self) -> None:
-        self.ctx.board.free(self.id)
+    def band(self, lo: float, hi: float | None = None) -> tuple[float, float]:
+        tol = self.air.tol_z_m
+        return (min(lo, hi if hi is not None else lo) - tol, max(lo, hi if hi is not None else lo) + tol)
 
-    def idle(self) -> Iterator:
-        """Hover; if hovering near a column another UAV claims or wants, make way first."""
-        if self.sp is not None and self.in_air():
-            here = self.sp.pos
-            if self.ctx.board.in_the_way(self.id, here, self.brick):
-                spot = self.park_spot()
-                self.log("make_way", f"to ({spot[0]:.1f}, {spot[1]:.1f})")
-                yield from self.fly((spot[0], spot[1], here[2]), "park", sync=False)
-                return
-        yield
+    def hold_lease(self) -> Lease:
+        p = self.here()
+        group, _ = self.joint() if self.current else (None, ())
+        return Lease(self.id, disc(p[:2], self.air.margin_m), self.band(p[2]),
+                     f"hold at ({p[0]:.1f}, {p[1]:.1f}, {p[2]:.1f})", group)
 
-    def park_spot(self) -> tuple[float, float]:
-        """The nearest point on the way home that is clear of others' columns."""
-        here, home = self.sp.pos, self.cfg.home
-        d = math.hypot(home[0] - here[0], home[1] - here[1])
-        steps = max(1, int(d / 0.5))
-        for k in range(1, steps + 1):
-            f = k / steps
-            p = (here[0] + f * (home[0] - here[0]), here[1] + f * (home[1] - here[1]))
-            if not self.ctx.board.in_the_way(self.id, (p[0], p[1]), self.brick):
-                return p
-        return (home[0], home[1])
+    def work_lease(self, a: Action, kind: str, above, alt: float) -> Lease:
+        """The brick's work shape (the zone model's, else a disc) from the ground up to the
+        cruise altitude: descend, grab or release, climb out."""
+        z = self.ctx.zones
+        shape = z.work.get((a.brick, kind)) if z is not None else None
+        where = ("pile " + a.colour) if kind == "pick" else ("slot of " + a.brick)
+        return Lease(self.id, shape or disc(above, self.air.margin_m),
+                     (0.0, alt + self.air.tol_z_m), f"work at {where}", self.joint()[0])
+
+    def transit_leases(self, goal_xy, alt: float, where: str) -> tuple[Lease, ...]:
+        """Climb (or descend) here to `alt`, then the straight leg at `alt` to goal_xy."""
+        p, m, g = self.here(), self.air.margin_m, self.joint()[0]
+        return (Lease(self.id, disc(p[:2], m), self.band(p[2], alt),
+                      f"column at ({p[0]:.1f}, {p[1]:.1f}) to {alt:g} m", g),
+                Lease(self.id, path(p[:2], goal_xy, m), self.band(alt),
+                      f"transit to {where} at {alt:g} m", g))
+
+    def park_leases(self, spot):
+        p, m = self.here(), self.air.margin_m
+        return (Lease(self.id, path(p[:2], spot, m), self.band(p[2]),
+                      f"move to ({spot[0]:.1f}, {spot[1]:.1f}) at {p[2]:.1f} m"),
+                Lease(self.id, disc(spot, m), self.band(p[2]),
+                      f"hold at ({spot[0]:.1f}, {spot[1]:.1f}, {p[2]:.1f})"))
+
+    def can_make_way(self) -> bool:
+        # not in the middle of a joint action (partners fly together)
+        return self.sp is not None and self.in_air() and not (self.current and
+                                                              self.current.partners)
+
+    def park_origin(self):
+        return self.here()
+
+    def move_to(self, spot) -> Iterator:
+        yield from self.fly((spot[0], spot[1], self.sp.pos[2]), "park", sync=False)
+
+    def go_work(self, a: Action, kind: str) -> Iterator:
+        """GP/GW: lease the way and the work shape, climb, fly to above the target."""
+        alt = self.cruise(a)
+        above = self.body_point((a.target[0], a.target[1], 0.0), math.radians(a.yaw_deg))
+        work = self.work_lease(a, kind, above[:2], alt)
+        where = ("pile " + a.colour) if kind == "pick" else ("slot of " + a.brick)
+        yield from self.acquire(lambda: self.transit_leases(above[:2], alt, where) + (work,),
+                                a.start_s)
+        if not self.in_air():
+            yield from self.take_off(alt)
+        if self.sp is None:
+            self.start_stream()
+        yield from self.climb_to(alt, "climb")
+        yield from self.fly((above[0], above[1], alt), "transit")
+        self.keep(work)
+
+    def leave_work(self, a: Action) -> Iterator:
+        """After PU/PD: hold above the target.  Joint partners hold as a pair after PU
+        (carrying); after PD they first part vertically to their own cruise altitudes
+        (inside the joint lease), then each holds there."""
+        group = None
+        if a.partners and a.action == "PD":
+            yield from self.climb_to(self.cfg.cruise_altitude, "part")
+            yield from self.meet("apart")
+        elif a.partners:
+            group = a.brick                   # still carrying it together
+        self.keep(Lease(self.id, disc(self.here()[:2], self.air.margin_m),
+                        self.band(self.here()[2]), "hold after " + a.action + " of " + a.brick,
+                        group))
 
     # -- program --------------------------------------------------------------------------
     def prepare(self) -> Iterator:
+        self.lease_start()
         if self.flavour == "px4" and self.actions:
             self.start_stream()          # PX4 needs setpoints before OFFBOARD
         yield
@@ -212,22 +251,10 @@ class UavRunner(Runner):
         return (p[0], p[1], z)
 
     def go_to_pile(self, a: Action) -> Iterator:
-        alt = self.cruise(a)
-        if not self.in_air():
-            yield from self.take_off(alt)
-        if self.sp is None:
-            self.start_stream()
-        yield from self.climb_to(alt, "climb")
-        above = self.body_point((a.target[0], a.target[1], 0.0), math.radians(a.yaw_deg))
-        yield from self.claim(above[:2])
-        yield from self.fly((above[0], above[1], alt), "transit")
+        yield from self.go_work(a, "pick")
 
     def go_to_wall(self, a: Action) -> Iterator:
-        alt = self.cruise(a)
-        yield from self.climb_to(alt, "climb")
-        above = self.body_point((a.target[0], a.target[1], 0.0), math.radians(a.yaw_deg))
-        yield from self.claim(above[:2])
-        yield from self.fly((above[0], above[1], alt), "transit")
+        yield from self.go_work(a, "place")
 
     def _grip_height(self, a: Action, clearance: float = 0.0) -> float:
         """The gripping point's height: the brick's top (in the pile or in its slot)."""
@@ -242,7 +269,7 @@ class UavRunner(Runner):
         yield from self.grip(True, a)
         yield from self.meet("held")
         yield from self.climb_to(self.cruise(a), "climb")
-        self.free()
+        yield from self.leave_work(a)
 
     def place(self, a: Action) -> Iterator:
         yaw = math.radians(a.yaw_deg)
@@ -258,7 +285,7 @@ class UavRunner(Runner):
         yield from self.grip(False, a)
         yield from self.meet("released")
         yield from self.climb_to(self.cruise(a), "climb")
-        self.free()
+        yield from self.leave_work(a)
 
     def grip(self, grab: bool, a: Action) -> Iterator:
         g, tout = self.cfg.gripper, self.cfg.timeouts
@@ -284,10 +311,17 @@ class UavRunner(Runner):
         if not self.actions or self.sp is None:
             return
         alt = self.cfg.cruise_altitude
-        yield from self.climb_to(alt, "home-climb")
         h = self.cfg.home
+        down = Lease(self.id, disc(h[:2], self.air.margin_m), self.band(h[2], alt),
+                     f"landing at home ({h[0]:.1f}, {h[1]:.1f})")
+        yield from self.acquire(lambda: self.transit_leases(h[:2], alt, "home") + (down,),
+                                math.inf)
+        yield from self.climb_to(alt, "home-climb")
         yield from self.fly((h[0], h[1], alt), "home")
+        self.keep(down)
         yield from self.land()
+        self.keep(Lease(self.id, disc(h[:2], self.air.margin_m), self.band(h[2]),
+                        "on the ground at home"))
 
     def land(self) -> Iterator:
         tout = self.cfg.timeouts

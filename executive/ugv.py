@@ -6,6 +6,8 @@ from __future__ import annotations
 import math
 from typing import Iterator
 
+from executive.airspace import GROUND_BAND_TOP_M, Lease, disc, path
+from executive.leasing import Leasing
 from executive.runner import STREAM_BEFORE_OFFBOARD_S, Runner
 from mavlink_iface.telemetry import GRIPPER_HOLDING, GRIPPER_OPEN
 from planner.plan import Action
@@ -14,13 +16,14 @@ from ugv_iface.follower import Command, DriveLimits, PathFollower, Pose, arm_pos
 GRIP_WAIT_S = 3.0
 
 
-class UgvRunner(Runner):
+class UgvRunner(Leasing, Runner):
     def __init__(self, *args, **kwargs):
         super().__init__(*args, **kwargs)
         c = self.cfg
         self.limits = DriveLimits(c.v_max, c.a_max, c.j_max, c.yaw_rate_max)
         self.cmd = Command(0.0, 0.0)
         self.armed = False
+        self.rest = (c.home[0], c.home[1])     # where the last drive ended (leases start here)
 
     def send_setpoint(self) -> None:
         # ENU yaw rate (counter-clockwise) -> NED yaw rate (clockwise)
@@ -31,6 +34,10 @@ class UgvRunner(Runner):
         return None if p is None else Pose(p[0], p[1], self.yaw())
 
     def prepare(self) -> Iterator:
+        p = self.position()
+        if p is not None:
+            self.rest = (p[0], p[1])
+        self.lease_start()
         if not self.actions:
             return
         self.cmd = Command(0.0, 0.0)
@@ -43,40 +50,56 @@ class UgvRunner(Runner):
 
     def perform(self, a: Action) -> Iterator:
         if a.action in ("GP", "GW"):
-            board = self.ctx.board
             xy = (a.target[0], a.target[1])
-            if not board.claim(self.id, xy, a.brick):
-                self.log("wait", f"for space at ({xy[0]:.1f}, {xy[1]:.1f})")
-                while not board.claim(self.id, xy, a.brick):
-                    yield from self.idle()
             arm = self.cfg.arm
             offset = arm.offset if arm else (0.0, 0.0)
-            yield from self.drive(arm_pose(xy, math.radians(a.yaw_deg), offset))
+            goal = arm_pose(xy, math.radians(a.yaw_deg), offset)
+            work = self.work_lease(a, (goal.x, goal.y))
+            yield from self.acquire(lambda: (self.drive_lease((goal.x, goal.y),
+                                                              work.what[8:]), work), a.start_s)
+            yield from self.drive(goal)
+            self.rest = (goal.x, goal.y)
+            self.keep(work)
         else:
             yield from self.grip(a.action == "PU", a)
-            self.ctx.board.free(self.id)
+            self.keep(self.hold_lease())
 
-    def idle(self) -> Iterator:
-        """Wait; if standing near a spot another agent claims or wants, drive out of the way."""
-        p = self.position()
-        if p is not None and self.armed and self.ctx.board.in_the_way(self.id, p, self.brick):
-            spot = self.park_spot(p)
-            self.log("make_way", f"to ({spot[0]:.1f}, {spot[1]:.1f})")
-            yaw = math.atan2(spot[1] - p[1], spot[0] - p[0])
-            yield from self.drive(Pose(spot[0], spot[1], yaw))
-            return
-        yield
+    # -- airspace (leases, executive/airspace.py): all on the ground band ------------------
+    def ground(self) -> tuple[float, float]:
+        return (0.0, GROUND_BAND_TOP_M)
 
-    def park_spot(self, here) -> tuple[float, float]:
-        home = self.cfg.home
-        d = math.hypot(home[0] - here[0], home[1] - here[1])
-        steps = max(1, int(d / 0.5))
-        for k in range(1, steps + 1):
-            f = k / steps
-            p = (here[0] + f * (home[0] - here[0]), here[1] + f * (home[1] - here[1]))
-            if not self.ctx.board.in_the_way(self.id, p, self.brick):
-                return p
-        return (home[0], home[1])
+    def hold_lease(self) -> Lease:
+        p = self.rest
+        return Lease(self.id, disc(p, self.air.margin_m), self.ground(),
+                     f"standing at ({p[0]:.1f}, {p[1]:.1f})")
+
+    def work_lease(self, a: Action, goal) -> Lease:
+        kind = "pick" if a.action in ("GP", "PU") else "place"
+        z = self.ctx.zones
+        shape = z.work.get((a.brick, kind)) if z is not None else None
+        where = ("pile " + a.colour) if kind == "pick" else ("slot of " + a.brick)
+        return Lease(self.id, shape or disc(goal, self.air.margin_m), self.ground(),
+                     f"work at {where}")
+
+    def drive_lease(self, goal, where: str) -> Lease:
+        return Lease(self.id, path(self.rest, goal, self.air.margin_m), self.ground(),
+                     f"drive to {where}")
+
+    def park_leases(self, spot):
+        return (self.drive_lease(spot, f"({spot[0]:.1f}, {spot[1]:.1f})"),
+                Lease(self.id, disc(spot, self.air.margin_m), self.ground(),
+                      f"standing at ({spot[0]:.1f}, {spot[1]:.1f})"))
+
+    def park_origin(self):
+        return self.rest
+
+    def can_make_way(self) -> bool:
+        return self.armed
+
+    def move_to(self, spot) -> Iterator:
+        yaw = math.atan2(spot[1] - self.rest[1], spot[0] - self.rest[0])
+        yield from self.drive(Pose(spot[0], spot[1], yaw))
+        self.rest = (spot[0], spot[1])
 
     def drive(self, goal: Pose) -> Iterator:
         follower = PathFollower(goal, self.limits)
@@ -119,7 +142,11 @@ class UgvRunner(Runner):
         if not self.actions:
             return
         h = self.cfg.home
+        home = Lease(self.id, disc(h[:2], self.air.margin_m), self.ground(), "standing at home")
+        yield from self.acquire(lambda: (self.drive_lease(h[:2], "home"), home), math.inf)
         yield from self.drive(Pose(h[0], h[1], math.radians(self.cfg.home_yaw_deg)))
+        self.rest = (h[0], h[1])
+        self.keep(home)
         self.cmd = Command(0.0, 0.0)
         tout = self.cfg.timeouts
         self.take_control(None)
