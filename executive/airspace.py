@@ -67,6 +67,10 @@ class Airspace:
     tol_z_m: float = TOL_Z_M
     held: dict[str, list[Lease]] = field(default_factory=dict)
     pending: dict[str, Request] = field(default_factory=dict)
+    # where work may happen (every zone, from the ground to the top cruise altitude): a
+    # vehicle that makes way parks clear of these, so parked vehicles never block work
+    work_areas: list[Lease] = field(default_factory=list)
+    bounds: tuple[float, float, float, float] | None = None   # park spots inside (x0, y0, x1, y1)
 
     def conflicts(self, a: Lease, b: Lease) -> bool:
         if a.holder == b.holder or (a.group is not None and a.group == b.group):
@@ -162,12 +166,22 @@ class Airspace:
                     best = r
         return best
 
-    def free_spot(self, holder: str, lease: Lease, avoid: Request | None) -> bool:
-        """Whether `lease` conflicts with no lease held by others nor with `avoid`."""
+    def free_spot(self, holder: str, lease: Lease, park: bool = False) -> bool:
+        """Whether `lease` conflicts with no lease held by others; for a park spot also
+        with no pending request of another vehicle and no work area."""
         for other, granted in self.held.items():
             if other != holder and any(self.conflicts(lease, g) for g in granted):
                 return False
-        return avoid is None or not any(self.conflicts(lease, x) for x in avoid.leases)
+        if not park:
+            return True
+        if self.bounds is not None:
+            x0, y0, x1, y1 = self.bounds
+            if not all(x0 <= c.a[0] <= x1 and y0 <= c.a[1] <= y1 for c in lease.shape):
+                return False
+        for other, r in self.pending.items():
+            if other != holder and any(self.conflicts(lease, x) for x in r.leases):
+                return False
+        return not any(lease.distance(w) < self.min_separation_m - 1e-9 for w in self.work_areas)
 
     def violations(self) -> list[tuple[str, str, float]]:
         """Pairs of held leases of different vehicles that conflict (always empty unless the

@@ -33,13 +33,14 @@ def plan_for(mission, solver: str, say: Callable[[str], None]):
 def fly_in_mock(mission, plan, out_dir: Path | None, speedup: float = 5.0,
                 flavour: str | None = None, faults=None, progress: bool = True,
                 say: Callable[[str], None] = print, configs: dict | None = None,
-                unreachable: tuple[str, ...] = ()) -> RunResult:
+                unreachable: tuple[str, ...] = (), timings=None) -> RunResult:
     """Fly `plan` in a fresh in-process Simulation of `mission`; returns the run result.
 
     The simulated vehicles take free UDP ports (so runs never collide with anything else on
     the machine) and the executive's configs are pointed at them.  configs: the executive's
     agent configs (default: the mission's); unreachable: agents whose link is pointed at a
-    port nobody answers on (a vehicle that is off)."""
+    port nobody answers on (a vehicle that is off); timings: the mock's arm cycles and
+    locate phase (sitl_mock.timings.Timings; default the mission's timing)."""
     from sitl_mock import Simulation
     from sitl_mock.link import unused_udp_port
 
@@ -47,7 +48,7 @@ def fly_in_mock(mission, plan, out_dir: Path | None, speedup: float = 5.0,
     if flavour:
         configs = {k: replace(c, autopilot=flavour) for k, c in configs.items()}
     sim = Simulation.from_mission(mission, speedup=speedup, flavour=flavour, faults=faults,
-                                  ports={a.id: 0 for a in mission.agents})
+                                  ports={a.id: 0 for a in mission.agents}, timings=timings)
     with sim:
         for c in sim.connections():
             if c.agent in configs:

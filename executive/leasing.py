@@ -11,7 +11,9 @@ from typing import Callable, Iterator
 from executive.airspace import Airspace, Lease, Request
 from executive.runner import action_timeout
 
+FINISH_WAIT_S = 300.0     # waiting for the way home (others are still working)
 PARK_STEP_M = 0.5         # park spots are tried this far apart on the way home
+PARK_RINGS_M = (1.5, 3.0, 4.5, 6.0, 8.0, 10.0)   # and on rings around where the vehicle is
 
 
 class Leasing:
@@ -50,18 +52,19 @@ class Leasing:
     def keep(self, *leases: Lease) -> None:
         self.air.keep_only(self.id, list(leases))
 
-    def acquire(self, build: Callable[[], tuple[Lease, ...]], priority: float) -> Iterator:
+    def acquire(self, build: Callable[[], tuple[Lease, ...]], priority: float,
+                joint: bool = True) -> Iterator:
         """Wait (making way for earlier requests) until the leases `build()` describes are
         ours.  Waiting for another vehicle does not eat the action's timeout: it has its own
         limit (the action's timeout) and fails naming what it waited for."""
         air = self.air
-        group, members = self.joint()
+        group, members = self.joint() if joint else (None, ())
         leases = build()
         if air.request(self.id, leases, priority, self.now, group, members):
             return
         since, shown = self.now, None
         limit = (action_timeout(self.current, self.cfg) if self.current
-                 else self.cfg.timeouts.action_margin_s)
+                 else FINISH_WAIT_S)
         while not air.granted(self.id, leases):
             blockers = air.blockers(self.id)
             if blockers != shown:
@@ -102,16 +105,21 @@ class Leasing:
         yield
 
     def park_spot(self, req: Request):
-        """The first spot on the way home (then home) whose hold is clear of others and of
-        `req`, reachable by a move clear of others."""
+        """The nearest spot (around here, on the way home, or home) whose hold is clear of
+        every other vehicle's leases and requests and of every work area, reachable by a
+        move clear of others' leases."""
         here, home = self.park_origin(), self.cfg.home
+        cands = [(home[0], home[1])]
         d = math.hypot(home[0] - here[0], home[1] - here[1])
         steps = max(1, int(d / PARK_STEP_M))
-        for k in range(1, steps + 1):
-            f = k / steps
-            spot = (here[0] + f * (home[0] - here[0]), here[1] + f * (home[1] - here[1]))
+        cands += [(here[0] + k / steps * (home[0] - here[0]),
+                   here[1] + k / steps * (home[1] - here[1])) for k in range(1, steps)]
+        cands += [(here[0] + r * math.cos(a), here[1] + r * math.sin(a))
+                  for r in PARK_RINGS_M for a in (i * math.pi / 8 for i in range(16))]
+        cands.sort(key=lambda p: math.hypot(p[0] - here[0], p[1] - here[1]))
+        for spot in cands:
             move, hold = self.park_leases(spot)
-            if self.air.free_spot(self.id, hold, req) and self.air.free_spot(self.id, move, None):
+            if self.air.free_spot(self.id, hold, park=True) and self.air.free_spot(self.id, move):
                 return spot, (move, hold)
         return None
 

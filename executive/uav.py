@@ -140,9 +140,10 @@ class UavRunner(Leasing, Runner):
         return Lease(self.id, shape or disc(above, self.air.margin_m),
                      (0.0, alt + self.air.tol_z_m), f"work at {where}", self.joint()[0])
 
-    def transit_leases(self, goal_xy, alt: float, where: str) -> tuple[Lease, ...]:
+    def transit_leases(self, goal_xy, alt: float, where: str, group: str | None = None
+                       ) -> tuple[Lease, ...]:
         """Climb (or descend) here to `alt`, then the straight leg at `alt` to goal_xy."""
-        p, m, g = self.here(), self.air.margin_m, self.joint()[0]
+        p, m, g = self.here(), self.air.margin_m, group
         return (Lease(self.id, disc(p[:2], m), self.band(p[2], alt),
                       f"column at ({p[0]:.1f}, {p[1]:.1f}) to {alt:g} m", g),
                 Lease(self.id, path(p[:2], goal_xy, m), self.band(alt),
@@ -167,20 +168,33 @@ class UavRunner(Leasing, Runner):
         yield from self.fly((spot[0], spot[1], self.sp.pos[2]), "park", sync=False)
 
     def go_work(self, a: Action, kind: str) -> Iterator:
-        """GP/GW: lease the way and the work shape, climb, fly to above the target."""
-        alt = self.cruise(a)
+        """GP/GW: lease the way (climb here, the leg at cruise) and the hold above the
+        target; fly there.  Joint partners fly their GP each on its own, at its own cruise
+        altitude (their legs may cross: no exemption before they carry); they carry the
+        brick in formation at the pair's altitude from PU's climb to PD's release."""
+        solo = kind == "pick"
+        alt = self.cfg.cruise_altitude if solo else self.cruise(a)
+        group = None if solo else self.joint()[0]
         above = self.body_point((a.target[0], a.target[1], 0.0), math.radians(a.yaw_deg))
-        work = self.work_lease(a, kind, above[:2], alt)
         where = ("pile " + a.colour) if kind == "pick" else ("slot of " + a.brick)
-        yield from self.acquire(lambda: self.transit_leases(above[:2], alt, where) + (work,),
-                                a.start_s)
+        hold = Lease(self.id, disc(above[:2], self.air.margin_m), self.band(alt),
+                     f"hold above {where} at {alt:g} m", group)
+        yield from self.acquire(lambda: self.transit_leases(above[:2], alt, where, group)
+                                + (hold,), a.start_s, joint=not solo)
         if not self.in_air():
             yield from self.take_off(alt)
         if self.sp is None:
             self.start_stream()
-        yield from self.climb_to(alt, "climb")
-        yield from self.fly((above[0], above[1], alt), "transit")
-        self.keep(work)
+        if abs(self.sp.pos[2] - alt) > 0.05 or not solo:
+            yield from self.fly((self.sp.pos[0], self.sp.pos[1], alt), "climb", sync=not solo)
+        yield from self.fly((above[0], above[1], alt), "transit", sync=not solo)
+        self.keep(hold)
+
+    def lease_work(self, a: Action, kind: str) -> Iterator:
+        """PU/PD: lease the work shape from the ground up to cruise before descending."""
+        above = self.here()
+        work = self.work_lease(a, kind, above[:2], self.cruise(a))
+        yield from self.acquire(lambda: (work,), a.start_s)
 
     def leave_work(self, a: Action) -> Iterator:
         """After PU/PD: hold above the target.  Joint partners hold as a pair after PU
@@ -261,6 +275,7 @@ class UavRunner(Leasing, Runner):
         return a.target[2] + self.ctx.height(a.colour) / 2 + clearance
 
     def pick_up(self, a: Action) -> Iterator:
+        yield from self.lease_work(a, "pick")
         yaw = math.radians(a.yaw_deg)
         low = self.body_point((a.target[0], a.target[1], self._grip_height(a)), yaw)
         yield from self.fly(low, "descend")
@@ -272,6 +287,7 @@ class UavRunner(Leasing, Runner):
         yield from self.leave_work(a)
 
     def place(self, a: Action) -> Iterator:
+        yield from self.lease_work(a, "place")
         yaw = math.radians(a.yaw_deg)
         low = self.body_point((a.target[0], a.target[1], self._grip_height(a, PLACE_CLEARANCE_M)),
                               yaw)
@@ -294,7 +310,9 @@ class UavRunner(Leasing, Runner):
                                             tout.command_retries)
         yield from self.await_command(tracker, f"gripper {what}")
         if g.confirm == "gripper_state":
-            end = self.now + GRASP_WAIT_S
+            # a grab may first have to locate the brick: allow the plan's locate time twice
+            since = self.now
+            end = self.now + GRASP_WAIT_S + (2 * self.ctx.locate_s if grab else 0.0)
             # a joint partner's release leaves our gripper closed on nothing: not holding
             while (self.link.tel.gripper != GRIPPER_HOLDING) if grab else \
                     (self.link.tel.gripper in (None, GRIPPER_HOLDING)):
@@ -302,7 +320,7 @@ class UavRunner(Leasing, Runner):
                     state = self.link.tel.gripper
                     raise self.fail(
                         f"{'grasp not confirmed' if grab else 'release not confirmed'}: gripper "
-                        f"reports {_gripper_name(state)} after {GRASP_WAIT_S:g} s")
+                        f"reports {_gripper_name(state)} after {end - since:.3g} s")
                 yield
         self.log("grab" if grab else "release", a.brick)
 

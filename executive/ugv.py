@@ -124,12 +124,14 @@ class UgvRunner(Leasing, Runner):
         planned = max(0.0, a.end_s - a.start_s)
         if g.confirm == "gripper_state":
             want = GRIPPER_HOLDING if grab else GRIPPER_OPEN
-            end = self.now + planned + GRIP_WAIT_S
+            # twice the plan's arm cycle (and locate, for a grab) before calling it failed
+            allow = 2 * (planned + (self.ctx.locate_s if grab else 0.0)) + GRIP_WAIT_S
+            end = self.now + allow
             while self.link.tel.gripper != want:
                 if self.now > end:
                     raise self.fail(f"{'grasp' if grab else 'release'} not confirmed: arm "
                                     f"gripper reports {self.link.tel.gripper} after "
-                                    f"{planned + GRIP_WAIT_S:g} s")
+                                    f"{allow:g} s")
                 yield
         else:                        # no grasp sensor: give the arm its planned time
             end = self.now + planned

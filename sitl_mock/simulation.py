@@ -15,6 +15,7 @@ from sitl_mock.clock import SimClock
 from sitl_mock.faults import Faults
 from sitl_mock.frames import DEFAULT_ORIGIN, Geo
 from sitl_mock.link import Endpoint
+from sitl_mock.timings import Timings
 from sitl_mock.vehicle import Vehicle
 from sitl_mock.world import World, WorldReport
 
@@ -22,6 +23,7 @@ log = logging.getLogger(__name__)
 
 MAX_SLEEP_S = 0.25        # wall: the loop notices stop() at least this often
 IDLE_STEP_WALL_S = 0.1    # wall: how often an idle simulation catches its clock up
+OVER_PERIOD_S = 0.1       # sim: how often "which brick is each vehicle over" is updated
 
 
 @dataclass(frozen=True)
@@ -46,13 +48,17 @@ class Simulation:
 
     def __init__(self, mission: Mission, speedup: float = 10.0, flavour: str | None = None,
                  faults: Faults | None = None, host: str = "127.0.0.1",
-                 ports: dict[str, int] | None = None):
+                 ports: dict[str, int] | None = None, timings: Timings | None = None,
+                 collision_radius_m: float | None = None):
         self.mission = mission
+        self.timings = timings or Timings()
+        self.timings.validate()
         self.faults = faults or Faults()
         self.clock = SimClock(speedup)
         self.host = host
         self.dt = min(0.05, max(0.02, speedup * 0.002))
-        self.world = World(mission, self.faults.gripper_failure_p, self.faults.seed)
+        self.world = World(mission, self.faults.gripper_failure_p, self.faults.seed,
+                           collision_radius_m)
         o = mission.origin
         self.geo = Geo(o.lat, o.lon, o.alt) if o else Geo(*DEFAULT_ORIGIN)
         self.lock = threading.RLock()
@@ -63,10 +69,12 @@ class Simulation:
         self._stop = threading.Event()
         self._t = 0.0
         self.error: BaseException | None = None
+        self.collision = None          # the first Collision (sitl_mock.world), if any
         self.busy_s = 0.0          # wall seconds spent working (not waiting in select)
         self.steps = 0
         self.wakeups = 0
         self._active = True
+        self._next_over = 0.0
         self._started_wall: float | None = None
         ports = ports or {}
         try:
@@ -81,7 +89,7 @@ class Simulation:
                     self.endpoints[ep.port] = ep
                     self._by_endpoint[ep.port] = []
                 v = Vehicle(cfg, flavour or cfg.autopilot, self.clock, self.world, self.faults,
-                            ep, self.geo)
+                            ep, self.geo, self.timings)
                 v.world_changed = self._gripper_changed
                 self.vehicles[cfg.id] = v
                 self._by_endpoint[ep.port].append(v)
@@ -92,10 +100,14 @@ class Simulation:
     @classmethod
     def from_mission(cls, mission: Mission, speedup: float = 10.0, flavour: str | None = None,
                      faults: Faults | None = None, host: str = "127.0.0.1",
-                     ports: dict[str, int] | None = None) -> "Simulation":
+                     ports: dict[str, int] | None = None,
+                     timings: Timings | None = None,
+                     collision_radius_m: float | None = None) -> "Simulation":
         """All vehicles of the mission's team; flavour None = each agent config's autopilot;
-        ports overrides agent ports (0 = any free port)."""
-        return cls(mission, speedup, flavour, faults, host, ports)
+        ports overrides agent ports (0 = any free port); timings: arm cycles and locate
+        (default: the mission's timing, as the plan assumes); collision_radius_m: two
+        vehicles closer than this collide (default: the sum of their radius_m)."""
+        return cls(mission, speedup, flavour, faults, host, ports, timings, collision_radius_m)
 
     # --- lifecycle -----------------------------------------------------------------------
     def start(self) -> "Simulation":
@@ -196,7 +208,7 @@ class Simulation:
         if any(ep_has_peers(ep) for ep in self.endpoints.values()):
             return True
         for v in self.vehicles.values():
-            if v.armed or any(abs(x) > 1e-9 for x in v.velocity) \
+            if v.armed or v.pending_grip is not None or any(abs(x) > 1e-9 for x in v.velocity) \
                     or abs(getattr(v.dyn, "yaw_speed", 0.0)) > 1e-9:
                 return True
             if v.kind == "uav" and not v.dyn.on_ground:
@@ -255,7 +267,18 @@ class Simulation:
         kinds = {v.id: v.kind == "ugv" for v in self.vehicles.values()}
         for agent in self.world.update(t, grips, kinds):
             self._gripper_changed(agent)
-        self.world.track_separation({v.id: v.position for v in self.vehicles.values()})
+        if t >= self._next_over:
+            self.world.track_over(t, grips)
+            self._next_over = t + OVER_PERIOD_S
+        for v in self.vehicles.values():
+            v.grip_step(t)
+        for c in self.world.track_separation({v.id: v.position for v in self.vehicles.values()},
+                                             t):
+            # a collision ends the run: both vehicles are lost (as a `die` fault)
+            self.collision = self.collision or c
+            log.warning("collision: %s and %s %.2f m apart at t=%.1f", c.a, c.b, c.distance_m, t)
+            for agent in (c.a, c.b):
+                self.faults.die.setdefault(agent, t)
         self._t = t
         self.steps += 1
 
