@@ -58,6 +58,7 @@ class Request:
     group: str | None = None         # joint request: granted with all members' at once
     members: frozenset[str] = frozenset()
     since: float = 0.0
+    checked: int = -1                # Airspace.version of the last refusal
 
 
 @dataclass
@@ -71,6 +72,7 @@ class Airspace:
     # vehicle that makes way parks clear of these, so parked vehicles never block work
     work_areas: list[Lease] = field(default_factory=list)
     bounds: tuple[float, float, float, float] | None = None   # park spots inside (x0, y0, x1, y1)
+    version: int = 0           # changes whenever a lease or a request does (for caching)
 
     def conflicts(self, a: Lease, b: Lease) -> bool:
         if a.holder == b.holder or (a.group is not None and a.group == b.group):
@@ -84,6 +86,7 @@ class Airspace:
         clash = sorted({g.holder for h, ls in self.held.items() if h != lease.holder
                         for g in ls if self.conflicts(lease, g)})
         self.held.setdefault(lease.holder, []).append(lease)
+        self.version += 1
         return clash
 
     def leases_of(self, holder: str) -> list[Lease]:
@@ -93,6 +96,7 @@ class Airspace:
         """Release every lease of `holder` but `keep` (which must be a subset of what it
         holds or lie inside it: shrinking never creates a conflict)."""
         self.held[holder] = list(keep)
+        self.version += 1
 
     # -- requesting ------------------------------------------------------------------------
     def request(self, holder: str, leases: tuple[Lease, ...], priority: float | None,
@@ -101,20 +105,26 @@ class Airspace:
         """Ask for `leases` (in addition to what `holder` holds); True once granted.
         Idempotent: call again every tick while waiting."""
         r = self.pending.get(holder)
-        if r is None or r.leases != leases:
+        if r is None or r.leases != leases or r.priority != priority:
             r = self.pending[holder] = Request(holder, leases, priority, group,
                                                frozenset(members) | {holder}, now)
+            self.version += 1
+        if r.checked == self.version:
+            return False                 # refused before, and nothing changed since
         if group is not None:
             team = [self.pending.get(m) for m in r.members]
             if any(q is None or q.group != group for q in team):
+                r.checked = self.version
                 return False
         else:
             team = [r]
         if self.blockers_of(team):
+            r.checked = self.version
             return False
         for q in team:
             self.held.setdefault(q.holder, []).extend(q.leases)
             del self.pending[q.holder]
+        self.version += 1
         return holder not in self.pending
 
     def granted(self, holder: str, leases: tuple[Lease, ...]) -> bool:
@@ -123,7 +133,8 @@ class Airspace:
         return holder not in self.pending and all(lease in have for lease in leases)
 
     def withdraw(self, holder: str) -> None:
-        self.pending.pop(holder, None)
+        if self.pending.pop(holder, None) is not None:
+            self.version += 1
 
     def blockers_of(self, team: list[Request]) -> list[tuple[str, str]]:
         """(holder, what) of every lease or earlier request that keeps `team` waiting."""

@@ -65,8 +65,10 @@ class Leasing:
         since, shown = self.now, None
         limit = (action_timeout(self.current, self.cfg) if self.current
                  else FINISH_WAIT_S)
+        seen = None
         while not air.granted(self.id, leases):
-            blockers = air.blockers(self.id)
+            blockers = air.blockers(self.id) if air.version != seen else shown
+            seen = air.version
             if blockers != shown:
                 shown = blockers
                 self.log("wait", f"for airspace ({'; '.join(x.what for x in leases)}): "
@@ -90,7 +92,12 @@ class Leasing:
     def idle(self) -> Iterator:
         """One tick of waiting; first make way if a lease of ours blocks an earlier-planned
         request of another vehicle and a clear park spot exists."""
-        req = self.air.must_yield(self.id)
+        air = self.air
+        if getattr(self, "_idle_seen", None) == air.version:
+            yield                     # nothing changed since we last looked
+            return
+        self._idle_seen = air.version
+        req = air.must_yield(self.id)
         if req is not None and self.can_make_way():
             found = self.park_spot(req)
             if found is not None:

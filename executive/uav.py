@@ -132,13 +132,17 @@ class UavRunner(Leasing, Runner):
                      f"hold at ({p[0]:.1f}, {p[1]:.1f}, {p[2]:.1f})", group)
 
     def work_lease(self, a: Action, kind: str, above, alt: float) -> Lease:
-        """The brick's work shape (the zone model's, else a disc) from the ground up to the
-        cruise altitude: descend, grab or release, climb out."""
+        """Where this vehicle works on the brick — its centre over the grip point, within the
+        zone model's margin — from the ground up to the cruise altitude: descend, grab or
+        release, climb out.  (A subset of the brick's work shape in the zone model, so
+        actions the plan runs in parallel, in disjoint zones, never conflict.)"""
         z = self.ctx.zones
-        shape = z.work.get((a.brick, kind)) if z is not None else None
+        r = z.margin_m if z is not None else self.air.margin_m
         where = ("pile " + a.colour) if kind == "pick" else ("slot of " + a.brick)
-        return Lease(self.id, shape or disc(above, self.air.margin_m),
-                     (0.0, alt + self.air.tol_z_m), f"work at {where}", self.joint()[0])
+        if z is not None and a.brick in z.pick:
+            where += " (" + ", ".join(z.held(a.brick, a.action)) + ")"
+        return Lease(self.id, disc(above, r), (0.0, alt + self.air.tol_z_m), f"work at {where}",
+                     self.joint()[0])
 
     def transit_leases(self, goal_xy, alt: float, where: str, group: str | None = None
                        ) -> tuple[Lease, ...]:

@@ -74,12 +74,15 @@ class UgvRunner(Leasing, Runner):
                      f"standing at ({p[0]:.1f}, {p[1]:.1f})")
 
     def work_lease(self, a: Action, goal) -> Lease:
+        """Where the UGV stands to work on the brick, within the zone model's margin (a
+        subset of the brick's work shape in the zone model)."""
         kind = "pick" if a.action in ("GP", "PU") else "place"
         z = self.ctx.zones
-        shape = z.work.get((a.brick, kind)) if z is not None else None
+        r = z.margin_m if z is not None else self.air.margin_m
         where = ("pile " + a.colour) if kind == "pick" else ("slot of " + a.brick)
-        return Lease(self.id, shape or disc(goal, self.air.margin_m), self.ground(),
-                     f"work at {where}")
+        if z is not None and a.brick in z.pick:
+            where += " (" + ", ".join(z.held(a.brick, a.action)) + ")"
+        return Lease(self.id, disc(goal, r), self.ground(), f"work at {where}")
 
     def drive_lease(self, goal, where: str) -> Lease:
         return Lease(self.id, path(self.rest, goal, self.air.margin_m), self.ground(),
