@@ -193,12 +193,27 @@ class UavRunner(Leasing, Runner):
             yield from self.fly((self.sp.pos[0], self.sp.pos[1], alt), "climb", sync=not solo)
         yield from self.fly((above[0], above[1], alt), "transit", sync=not solo)
         self.keep(hold)
+        if kind == "pick":
+            # the plan's locate phase: hover over the brick while it is found (joint partners
+            # then grab within a few seconds of each other, inside the pair's grip window)
+            yield from self.wait(self.ctx.locate_s)
 
     def lease_work(self, a: Action, kind: str) -> Iterator:
-        """PU/PD: lease the work shape from the ground up to cruise before descending."""
-        above = self.here()
-        work = self.work_lease(a, kind, above[:2], self.cruise(a))
-        yield from self.acquire(lambda: (work,), a.start_s)
+        """PU/PD: lease the work column (ground to cruise) over the target before
+        descending.  A vehicle that made way while it waited first flies back above the
+        target at its altitude (leased with the column) and, at a pile, locates again."""
+        alt = self.cruise(a)
+        above = self.body_point((a.target[0], a.target[1], 0.0), math.radians(a.yaw_deg))
+        work = self.work_lease(a, kind, above[:2], alt)
+        p = self.here()
+        away = math.hypot(p[0] - above[0], p[1] - above[1]) > 0.05
+        back = Lease(self.id, path(p[:2], above[:2], self.air.margin_m), self.band(p[2]),
+                     f"back above {work.what[8:]}", self.joint()[0])
+        yield from self.acquire(lambda: (back, work) if away else (work,), a.start_s)
+        if away or a.partners:
+            yield from self.fly((above[0], above[1], p[2]), "back")
+        if away and kind == "pick":
+            yield from self.wait(self.ctx.locate_s)
 
     def leave_work(self, a: Action) -> Iterator:
         """After PU/PD: hold above the target.  Joint partners hold as a pair after PU

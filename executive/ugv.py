@@ -49,18 +49,19 @@ class UgvRunner(Leasing, Runner):
         self.armed = True
 
     def perform(self, a: Action) -> Iterator:
-        if a.action in ("GP", "GW"):
-            xy = (a.target[0], a.target[1])
-            arm = self.cfg.arm
-            offset = arm.offset if arm else (0.0, 0.0)
-            goal = arm_pose(xy, math.radians(a.yaw_deg), offset)
+        xy = (a.target[0], a.target[1])
+        arm = self.cfg.arm
+        offset = arm.offset if arm else (0.0, 0.0)
+        goal = arm_pose(xy, math.radians(a.yaw_deg), offset)
+        away = math.hypot(goal.x - self.rest[0], goal.y - self.rest[1]) > 0.05
+        if a.action in ("GP", "GW") or away:       # PU/PD: back there if it made way
             work = self.work_lease(a, (goal.x, goal.y))
             yield from self.acquire(lambda: (self.drive_lease((goal.x, goal.y),
                                                               work.what[8:]), work), a.start_s)
             yield from self.drive(goal)
             self.rest = (goal.x, goal.y)
             self.keep(work)
-        else:
+        if a.action in ("PU", "PD"):
             yield from self.grip(a.action == "PU", a)
             self.keep(self.hold_lease())
 
