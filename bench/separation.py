@@ -32,6 +32,7 @@ class Run:
     make_way: int
     wall_clock_s: float
     failure: str
+    outside_leases: int = 0    # lease_violation events: a setpoint outside the vehicle's leases
 
 
 def fly_one(mission, plan, seed: int, speedup: float, arm, locate) -> Run:
@@ -52,11 +53,12 @@ def fly_one(mission, plan, seed: int, speedup: float, arm, locate) -> Run:
     planned = plan.metrics.makespan_s
     waits = sum(1 for r in records if r.event == "wait" and r.detail.startswith("for airspace"))
     make_way = sum(1 for r in records if r.event == "make_way")
+    outside = sum(1 for r in records if r.event == "lease_violation")
     return Run(mission.name, seed, speedup, bool(wall.get("ok")), len(wall.get("collisions", [])),
                wall.get("min_nonpartner_separation_m"), mission.min_separation_m, planned,
                executed, round(executed / planned, 3) if executed else None, waits, make_way,
                round(time.monotonic() - t0, 1),
-               res.refused or (res.outcome.failure if res.outcome else ""))
+               res.refused or (res.outcome.failure if res.outcome else ""), outside)
 
 
 def render(runs: list[Run], command: str, arm, locate) -> str:
@@ -67,14 +69,15 @@ def render(runs: list[Run], command: str, arm, locate) -> str:
              "(seeded), no position noise (the mock has none yet). Machine: " + machine() + ".",
              "", "| mission | seed | speed-up | wall right | collisions | min non-partner "
              "separation (required) | executed / planned makespan | airspace waits / make-way "
-             "| wall clock | failure |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+             "| outside own leases | wall clock | failure |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in runs:
         sep = "—" if r.min_nonpartner_m is None else f"{r.min_nonpartner_m:.3f} m"
         ratio = "—" if r.ratio is None else f"{r.executed_s:.1f} / {r.planned_s:.1f} s = {r.ratio:.3f}"
         lines.append(f"| {r.mission} | {r.seed} | {r.speedup:g}× | {'yes' if r.wall_ok else 'NO'} "
                      f"| {r.collisions} | {sep} ({r.min_separation_required_m:g} m) | {ratio} | "
-                     f"{r.waits} / {r.make_way} | {r.wall_clock_s:.0f} s | {r.failure or ''} |")
+                     f"{r.waits} / {r.make_way} | {r.outside_leases} | {r.wall_clock_s:.0f} s | "
+                     f"{r.failure or ''} |")
     by: dict[str, list[Run]] = {}
     for r in runs:
         by.setdefault(r.mission, []).append(r)

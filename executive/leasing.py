@@ -10,6 +10,7 @@ from typing import Callable, Iterator
 
 from executive.airspace import Airspace, Lease, Request
 from executive.runner import action_timeout
+from planner.zones import inside
 
 FINISH_WAIT_S = 300.0     # waiting for the way home (others are still working)
 PARK_STEP_M = 0.5         # park spots are tried this far apart on the way home
@@ -48,6 +49,21 @@ class Leasing:
         if clash:
             self.log("warning", "starts closer than min_separation_m to "
                      + ", ".join(clash) + ": separation not guaranteed until apart")
+
+    def check_inside(self, p, slack: float = 0.0) -> None:
+        """Log (once per action) a setpoint or position outside every lease held: the
+        protocol's own check that the vehicle moves only inside its leases."""
+        if p is None:
+            return
+        for lease in self.air.held.get(self.id, []):
+            if inside(lease.shape, p[:2], slack + 1e-6) and \
+                    lease.band[0] - slack - 1e-6 <= p[2] <= lease.band[1] + slack + 1e-6:
+                return
+        key = self.current.id if self.current else ""
+        if getattr(self, "_outside_logged", None) != key:
+            self._outside_logged = key
+            self.log("lease_violation", f"at ({p[0]:.2f}, {p[1]:.2f}, {p[2]:.2f}) outside "
+                     + ("; ".join(x.what for x in self.air.held.get(self.id, [])) or "nothing"))
 
     def keep(self, *leases: Lease) -> None:
         self.air.keep_only(self.id, list(leases))

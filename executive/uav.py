@@ -43,6 +43,7 @@ class UavRunner(Leasing, Runner):
         if self.sp is None:
             return
         h = self.cfg.home
+        self.check_inside(self.sp.pos)
         self.link.send_position_target(frames.enu_to_ned(self.sp.pos, h),
                                        frames.enu_vec_to_ned(self.sp.vel),
                                        frames.enu_vec_to_ned(self.sp.acc),
@@ -205,14 +206,22 @@ class UavRunner(Leasing, Runner):
         alt = self.cruise(a)
         above = self.body_point((a.target[0], a.target[1], 0.0), math.radians(a.yaw_deg))
         work = self.work_lease(a, kind, above[:2], alt)
-        p = self.here()
-        away = math.hypot(p[0] - above[0], p[1] - above[1]) > 0.05
-        back = Lease(self.id, path(p[:2], above[:2], self.air.margin_m), self.band(p[2]),
-                     f"back above {work.what[8:]}", self.joint()[0])
-        yield from self.acquire(lambda: (back, work) if away else (work,), a.start_s)
-        if away or a.partners:
-            yield from self.fly((above[0], above[1], p[2]), "back")
-        if away and kind == "pick":
+
+        def away() -> bool:
+            p = self.here()
+            return math.hypot(p[0] - above[0], p[1] - above[1]) > 0.05
+
+        def leases():          # from where the vehicle is now (it may make way meanwhile)
+            if not away():
+                return (work,)
+            p = self.here()
+            return (Lease(self.id, path(p[:2], above[:2], self.air.margin_m), self.band(p[2]),
+                          f"back above {work.what[8:]}", self.joint()[0]), work)
+        yield from self.acquire(leases, a.start_s)
+        moved = away()
+        if moved or a.partners:
+            yield from self.fly((above[0], above[1], self.here()[2]), "back")
+        if moved and kind == "pick":
             yield from self.wait(self.ctx.locate_s)
 
     def leave_work(self, a: Action) -> Iterator:

@@ -26,6 +26,7 @@ class UgvRunner(Leasing, Runner):
         self.rest = (c.home[0], c.home[1])     # where the last drive ended (leases start here)
 
     def send_setpoint(self) -> None:
+        self.check_inside(self.position(), slack=0.3)      # measured: allow tracking error
         # ENU yaw rate (counter-clockwise) -> NED yaw rate (clockwise)
         self.link.send_body_velocity(self.cmd.forward, -self.cmd.yaw_rate)
 

@@ -113,6 +113,7 @@ class WorldReport:
     min_nonpartner_separation_m: float | None = None
     pair_min_nonpartner: dict[str, float] = field(default_factory=dict)
     min_separation_required_m: float | None = None
+    nonpartner_min_at: dict[str, tuple] = field(default_factory=dict)   # pair -> (t, pos a, pos b)
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -140,6 +141,7 @@ class World:
         self.collided: set[str] = set()
         self.episodes: dict[str, list] = {}              # pair -> [min d, carried together]
         self.pair_nonpartner: dict[str, float] = {}
+        self.nonpartner_at: dict[str, tuple] = {}        # pair -> (t, position a, position b)
         for colour, count in sorted(geometry.brick_counts(mission).items()):
             bt = mission.bricks[colour]
             yaw = math.radians(mission.piles[colour].heading_deg)
@@ -377,13 +379,14 @@ class World:
                 ep = self.episodes.get(key)
                 if d < self.min_sep_m:
                     if ep is None:
-                        ep = self.episodes[key] = [d, False]
-                    ep[0] = min(ep[0], d)
+                        ep = self.episodes[key] = [d, False, t, positions[a], positions[b]]
+                    if d < ep[0]:
+                        ep[0], ep[2], ep[3], ep[4] = d, t, positions[a], positions[b]
                     ep[1] = ep[1] or self.partners(a, b)
                 else:
                     if ep is not None:
                         self._close_episode(key)
-                    self._nonpartner(key, d)
+                    self._nonpartner(key, d, t, positions[a], positions[b])
                 limit = self.collision_radius(a, b)
                 if d < limit and key not in self.collided:
                     mid = tuple(round((positions[a][k] + positions[b][k]) / 2, 3) for k in range(3))
@@ -400,14 +403,16 @@ class World:
             return self.collision_radius_m
         return self.radii.get(a, 0.5) + self.radii.get(b, 0.5)
 
-    def _nonpartner(self, key: str, d: float) -> None:
+    def _nonpartner(self, key: str, d: float, t: float, pa, pb) -> None:
         if key not in self.pair_nonpartner or d < self.pair_nonpartner[key]:
             self.pair_nonpartner[key] = d
+            self.nonpartner_at[key] = (round(t, 3), tuple(round(v, 3) for v in pa),
+                                       tuple(round(v, 3) for v in pb))
 
     def _close_episode(self, key: str) -> None:
-        d, joint = self.episodes.pop(key)
+        d, joint, t, pa, pb = self.episodes.pop(key)
         if not joint:
-            self._nonpartner(key, d)
+            self._nonpartner(key, d, t, pa, pb)
 
     # --- report ---------------------------------------------------------------------
     def report(self) -> WorldReport:
@@ -443,9 +448,10 @@ class World:
         extra = sorted(b.id for b in resting if b.id not in taken)
         dropped = sorted(b.id for b in self.bricks.values() if b.state == "dropped")
         nonpartner = dict(self.pair_nonpartner)
-        for key, (d, joint) in self.episodes.items():      # approaches still open
-            if not joint:
-                nonpartner[key] = min(d, nonpartner.get(key, d))
+        at = dict(self.nonpartner_at)
+        for key, (d, joint, t, pa, pb) in self.episodes.items():      # approaches still open
+            if not joint and d < nonpartner.get(key, math.inf):
+                nonpartner[key], at[key] = d, (round(t, 3), pa, pb)
         ok = (not missing and not extra and not dropped and not self.collisions
               and all(s.error_m is not None and s.error_m <= PLACE_TOL and s.support_order_ok
                       and s.yaw_error_deg <= YAW_TOL_DEG for s in slots))
@@ -455,4 +461,4 @@ class World:
                            PLACE_TOL, ok, list(self.collisions),
                            round(min(nonpartner.values()), 3) if nonpartner else None,
                            {k: round(v, 3) for k, v in sorted(nonpartner.items())},
-                           self.min_sep_m)
+                           self.min_sep_m, dict(sorted(at.items())))

@@ -1,6 +1,7 @@
 """Flights in the mock that must keep the separation bound: the case that broke the old
 claim heuristic (a 6 s UGV arm cycle brought two UAVs within 0.81 m in paper_mission2)
-and randomised arm and locate times.  Each flies a whole plan at 10x (about a minute)."""
+and randomised arm and locate times.  Each flies a whole plan at 5x (1-2 minutes; 10x is
+not stable on a loaded 2-core machine)."""
 
 from __future__ import annotations
 
@@ -14,7 +15,7 @@ from conftest import MISSIONS
 def _fly(name: str, timings: Timings):
     mission = load_mission(MISSIONS / f"{name}.yaml")
     plan = plan_for(mission, "gpgp", lambda s: None)
-    res = fly_in_mock(mission, plan, None, 10.0, progress=False, say=lambda s: None,
+    res = fly_in_mock(mission, plan, None, 5.0, progress=False, say=lambda s: None,
                       timings=timings)
     return mission, res, res.summary.wall
 
