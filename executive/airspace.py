@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from functools import cached_property
 
 from planner.zones import Capsule, Shape, gap
 
@@ -34,6 +35,26 @@ class Lease:
     band: tuple[float, float]       # (lowest, highest) centre altitude, m
     what: str                        # for the log: "transit to (x, y) at 5.5 m", "work pile:red"
     group: str | None = None         # joint brick: partners' leases never conflict
+
+    @cached_property
+    def box(self) -> tuple[float, float, float, float]:
+        """Horizontal bounding box (x0, y0, x1, y1) of the shape."""
+        return (min(min(c.a[0], c.b[0]) - c.r for c in self.shape),
+                min(min(c.a[1], c.b[1]) - c.r for c in self.shape),
+                max(max(c.a[0], c.b[0]) + c.r for c in self.shape),
+                max(max(c.a[1], c.b[1]) + c.r for c in self.shape))
+
+    def closer_than(self, other: "Lease", d: float) -> bool:
+        """distance(other) < d, with a cheap bounding-box test first."""
+        gz = max(0.0, other.band[0] - self.band[1], self.band[0] - other.band[1])
+        if gz >= d:
+            return False
+        a, b = self.box, other.box
+        gx = max(0.0, b[0] - a[2], a[0] - b[2])
+        gy = max(0.0, b[1] - a[3], a[1] - b[3])
+        if gx * gx + gy * gy + gz * gz >= d * d:
+            return False
+        return self.distance(other) < d
 
     def distance(self, other: "Lease") -> float:
         """Least 3-D distance between any point of one and any point of the other."""
@@ -77,7 +98,7 @@ class Airspace:
     def conflicts(self, a: Lease, b: Lease) -> bool:
         if a.holder == b.holder or (a.group is not None and a.group == b.group):
             return False
-        return a.distance(b) < self.min_separation_m - 1e-9
+        return a.closer_than(b, self.min_separation_m - 1e-9)
 
     # -- holding ---------------------------------------------------------------------------
     def hold_initial(self, lease: Lease) -> list[str]:
@@ -192,7 +213,8 @@ class Airspace:
         for other, r in self.pending.items():
             if other != holder and any(self.conflicts(lease, x) for x in r.leases):
                 return False
-        return not any(lease.distance(w) < self.min_separation_m - 1e-9 for w in self.work_areas)
+        return not any(lease.closer_than(w, self.min_separation_m - 1e-9)
+                       for w in self.work_areas)
 
     def violations(self) -> list[tuple[str, str, float]]:
         """Pairs of held leases of different vehicles that conflict (always empty unless the
