@@ -228,6 +228,22 @@ class Airspace:
         return out
 
 
+def airspace_of(zones, configs: dict) -> Airspace:
+    """The lease table of a mission (zones: planner.zones.ZoneModel; configs: agent id ->
+    AgentConfig): its separation, its zones as work areas (up to the
+    highest cruise altitude) and the area park spots may lie in (zones and homes + 3 m)."""
+    top = max((c.cruise_altitude for c in configs.values() if c.type == "uav"), default=1.0)
+    areas = [Lease("", z.shape, (0.0, top + TOL_Z_M), z.id) for z in zones.zones]
+    xs = [c.a[0] for z in zones.zones for c in z.shape] + [c.b[0] for z in zones.zones
+                                                          for c in z.shape]
+    ys = [c.a[1] for z in zones.zones for c in z.shape] + [c.b[1] for z in zones.zones
+                                                          for c in z.shape]
+    xs += [c.home[0] for c in configs.values()]
+    ys += [c.home[1] for c in configs.values()]
+    return Airspace(zones.min_separation_m, work_areas=areas,
+                    bounds=(min(xs) - 3, min(ys) - 3, max(xs) + 3, max(ys) + 3))
+
+
 def _before(p: Request, q: Request) -> bool:
     """Plan order of two requests: planned start, then holder id (ties are broken, so of
     two vehicles blocking each other exactly one makes way).  Making-way requests (no

@@ -8,7 +8,7 @@ import time
 from dataclasses import dataclass, field
 from typing import Callable
 
-from executive.airspace import Airspace
+from executive.airspace import airspace_of
 from executive.events import Board
 from executive.log import ExecLog
 from executive.runner import ActionFailed, Context, Runner
@@ -32,22 +32,6 @@ class Outcome:
     duration_s: float = 0.0                 # plan clock at the end
     cpu_s: float = 0.0                      # CPU of the tick loop and the link threads
     wall_s: float = 0.0                     # wall seconds the execution took
-
-
-def airspace_of(zones, configs: dict[str, AgentConfig]) -> Airspace:
-    """The lease table of a mission: its separation, its zones as work areas (up to the
-    highest cruise altitude) and the area park spots may lie in (zones and homes + 3 m)."""
-    from executive.airspace import TOL_Z_M, Lease
-    top = max((c.cruise_altitude for c in configs.values() if c.type == "uav"), default=1.0)
-    areas = [Lease("", z.shape, (0.0, top + TOL_Z_M), z.id) for z in zones.zones]
-    xs = [c.a[0] for z in zones.zones for c in z.shape] + [c.b[0] for z in zones.zones
-                                                          for c in z.shape]
-    ys = [c.a[1] for z in zones.zones for c in z.shape] + [c.b[1] for z in zones.zones
-                                                          for c in z.shape]
-    xs += [c.home[0] for c in configs.values()]
-    ys += [c.home[1] for c in configs.values()]
-    return Airspace(zones.min_separation_m, work_areas=areas,
-                    bounds=(min(xs) - 3, min(ys) - 3, max(xs) + 3, max(ys) + 3))
 
 
 def build_runners(plan: Plan, configs: dict[str, AgentConfig], links: dict[str, Link],
