@@ -41,6 +41,7 @@ class UavRunner(Leasing, Runner):
         self.settle_rule = SettleRule.from_tolerances(c.tolerances)
         self.trim: tuple[float, float, float] = (0.0, 0.0, 0.0)   # learned hover offset
         self.trim_t: float | None = None
+        self.carrying: str | None = None       # brick held since its grasp was confirmed
 
     # -- frame ----------------------------------------------------------------------------
     def frame_home(self) -> tuple[float, float, float]:
@@ -53,7 +54,6 @@ class UavRunner(Leasing, Runner):
     def position(self) -> tuple[float, float, float] | None:
         p = self.link.tel.position_ned
         return None if p is None else frames.ned_to_enu(p, self.frame_home())
-        self.carrying: str | None = None       # brick held since its grasp was confirmed
 
     # -- setpoints ------------------------------------------------------------------------
     def send_setpoint(self) -> None:
