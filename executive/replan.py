@@ -360,8 +360,8 @@ class Recoverer:
             for aid in [k for k in table if k.count("/") == 2 and k.split("/")[2] not in keep]:
                 del table[aid]
         board.meetings.clear()
-        board.airspace.pending.clear()      # requests ranked by the old plan's times: ask anew
-        board.airspace.version += 1         # (leases stay: every vehicle is where it is)
+        board.claims.clear()
+        board.requests.clear()
         ex.plan = plan
         self.versions.append((t, plan))
         if self.replanner.out_dir is not None:         # every version beside its state
