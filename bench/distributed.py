@@ -75,7 +75,7 @@ def in_process(runs: int) -> tuple[list[PlanRow], tuple]:
     from planner.solvers import SolveOptions, plan_mission
 
     mission = load_mission(MISSION)
-    problem = derive_problem(mission, model="zones")          # the mortar variant's model
+    problem = derive_problem(mission)
     _plan, wired = plan_mission(mission, "gpgp", SolveOptions(params={"wire": True}), problem)
     rows, reference = [], None
     for k in range(runs):

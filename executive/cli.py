@@ -54,6 +54,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_view_flags(d)
     from sitl_mock.cli import add_realism_args
     add_realism_args(d)
+    d.add_argument("--model", default=None, choices=("chain", "zones"),
+                   help="planning model: chain (default) or zones (see mortar plan --help)")
     d.add_argument("--faults", default=None, metavar="FILE",
                    help="fault settings for the mock (the same YAML as `mortar sitl --faults`)")
     d.add_argument("--no-replan", action="store_true",
@@ -217,4 +219,4 @@ def cmd_demo(args: argparse.Namespace) -> int:
     return run_demo(args.mission, Path(args.output), speedup=args.speedup,
                     flavour=args.flavour, solver=args.solver, progress=not args.quiet,
                     say=_say, view=args.view, view_linger=args.view_linger, realism=realism,
-                    faults_file=args.faults, replan=not args.no_replan)
+                    faults_file=args.faults, replan=not args.no_replan, model=args.model)

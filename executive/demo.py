@@ -18,11 +18,11 @@ from executive.view.state import scene_of_mission
 LOSS_FLOOR_WALL_S = SPEDUP_LOSS_FLOOR_WALL_S
 
 
-def plan_for(mission, solver: str, say: Callable[[str], None]):
+def plan_for(mission, solver: str, say: Callable[[str], None], model: str | None = None):
     from planner.check import check_plan
     from planner.solvers import SolveOptions, plan_mission
 
-    plan, _ = plan_mission(mission, solver, SolveOptions())
+    plan, _ = plan_mission(mission, solver, SolveOptions(model=model))
     problems = check_plan(mission, plan)
     if problems:
         raise RuntimeError(f"the {solver} plan violates the model: {problems[0]}")
@@ -91,7 +91,7 @@ def run_demo(mission_path: str | None, out_dir: Path, speedup: float = 5.0,
              flavour: str | None = None, solver: str = "gpgp", progress: bool = True,
              say: Callable[[str], None] = print, view: str | None = None,
              view_linger: float | None = None, realism=None, faults_file: str | None = None,
-             replan: bool = True) -> int:
+             replan: bool = True, model: str | None = None) -> int:
     """Plan, fly in the mock, check the wall.  Exit code: 0 the wall is complete and right;
     3 it is the best the faults still allowed (what is missing is out of reach, with the
     reason); 1 the run failed; 2 bad input or not started.
@@ -100,7 +100,7 @@ def run_demo(mission_path: str | None, out_dir: Path, speedup: float = 5.0,
     the run for view_linger seconds (None: until Ctrl-C); realism: the mock's
     sitl_mock.realism.Realism (None: its realistic defaults); faults_file: the mock's fault
     settings (the YAML of `mortar sitl --faults`); replan: answer failures with the
-    mission's recovery policy and re-plans."""
+    mission's recovery policy and re-plans; model: the planning model (chain | zones)."""
     from mortar.paths import DEFAULT_MISSION
     from planner.mission import load_mission
     from planner.plan import write_plan
@@ -111,16 +111,20 @@ def run_demo(mission_path: str | None, out_dir: Path, speedup: float = 5.0,
     mission = load_mission(mission_path or DEFAULT_MISSION)
     faults = None
     if faults_file:
+        from planner.fields import InputError
         from sitl_mock.faults import Faults
         try:
             faults = Faults.from_yaml(faults_file)
+        except InputError as exc:             # every problem, each with its path
+            say("demo failed: bad faults file: " + "; ".join(str(p) for p in exc.problems))
+            return 2
         except (OSError, ValueError, TypeError) as exc:
             say(f"demo failed: faults file {faults_file}: {exc}")
             return 2
         except Exception as exc:  # noqa: BLE001 - a YAML error: one clear line, no traceback
             say(f"demo failed: faults file {faults_file}: {str(exc).splitlines()[0]}")
             return 2
-    plan = plan_for(mission, solver, say)
+    plan = plan_for(mission, solver, say, model)
     out_dir.mkdir(parents=True, exist_ok=True)
     write_plan(plan, out_dir / "plan.json")
     from sitl_mock.realism import Realism

@@ -45,6 +45,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--solver", default="gpgp", choices=("gpgp", "exact", "auction"))
     p.add_argument("--variant", default="mortar", choices=("mortar", "paper"),
                    help="mortar: our improvements (default); paper: as published")
+    p.add_argument("--model", default=None, choices=("chain", "zones"),
+                   help="chain: every pickup waits for the previous one (the paper's model, "
+                        "default); zones: piles and wall sections one robot at a time, the "
+                        "rest in parallel (docs/mission-format.md, conflict zones)")
     p.add_argument("--criteria", metavar="A,B,G", help="alpha,beta,gamma (sum 1)")
     p.add_argument("--delta", type=float, help="delta in [0.5, 1)")
     p.add_argument("--seed", type=int, default=0)
@@ -208,7 +212,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
     if crit or args.delta is not None:
         mission = mission.with_criteria(*(crit or (None, None, None)), args.delta)
     options = SolveOptions(variant=args.variant, seed=args.seed, time_limit_s=args.time_limit,
-                           params=parse_params(args.param), trace=bool(args.trace or args.trace_file))
+                           params=parse_params(args.param), trace=bool(args.trace or args.trace_file),
+                           model=args.model)
     state = None
     if args.from_state:
         from planner.state import check_state, read_state

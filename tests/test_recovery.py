@@ -228,7 +228,7 @@ def test_demo_with_a_broken_faults_file_exits_2_without_a_traceback(tmp_path, ca
     bad.write_text("faults:\n  packet_loss: 2\n")
     assert main(["demo", "--faults", str(bad), "-o", str(tmp_path / "d")]) == 2
     out = capsys.readouterr().out
-    assert "packet_loss must lie in [0, 1]" in out and "Traceback" not in out
+    assert "faults.packet_loss: must be at most 1, got 2" in out and "Traceback" not in out
     bad.write_text("faults: [\n")
     assert main(["demo", "--faults", str(bad), "-o", str(tmp_path / "d")]) == 2
     assert "faults file" in capsys.readouterr().out

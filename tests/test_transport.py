@@ -158,7 +158,7 @@ def mission1():
 
 
 def test_lost_and_late_messages_cost_retries_not_the_plan(mission1):
-    problem = derive_problem(mission1, model="zones")
+    problem = derive_problem(mission1)
     reference, _ = plan_mission(mission1, "gpgp", SolveOptions())
     team = Team("t-loss", [a.id for a in problem.agents])
     try:
@@ -190,7 +190,7 @@ def test_lost_and_late_messages_cost_retries_not_the_plan(mission1):
 
 def test_a_silent_agent_is_named(mission1):
     """ugv1 is up (its token is there) but never speaks: the others stop, naming it."""
-    problem = derive_problem(mission1, model="zones")
+    problem = derive_problem(mission1)
     team = Team("t-silent", [a.id for a in problem.agents])
     try:
         transports = {a: team.agent(a) for a in ("uav1", "uav2")}
@@ -209,7 +209,7 @@ def test_a_silent_agent_is_named(mission1):
 
 
 def test_an_agent_that_leaves_is_named_at_once(mission1):
-    problem = derive_problem(mission1, model="zones")
+    problem = derive_problem(mission1)
     team = Team("t-leave", [a.id for a in problem.agents])
     try:
         transports = {a: team.agent(a) for a in ("uav1", "uav2")}

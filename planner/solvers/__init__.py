@@ -32,6 +32,7 @@ class SolveOptions:
     time_limit_s: float | None = None  # exact: CP-SAT limit; heuristics: improvement budget
     params: dict[str, Any] = field(default_factory=dict)  # engine-specific tuning
     trace: bool = False                # gpgp: keep the message log
+    model: str | None = None           # "chain" | "zones"; None: the variant's default
 
 
 @dataclass(frozen=True)
@@ -51,9 +52,18 @@ def engine(name: str):
     return importlib.import_module(ENGINES[name])
 
 
-def model_of(variant: str) -> str:
-    """The domain model a variant plans with: mortar → zones, paper → the paper's chain."""
-    return "chain" if variant == "paper" else "zones"
+def model_of(variant: str, model: str | None = None) -> str:
+    """The domain model to plan with: `model` if given, else the chain for both variants.
+
+    The zone model (piles and wall sections one robot at a time, no global chain) is
+    planned by every solver and flown with airspace leases, but the executed makespan of
+    zone plans in the realistic mock is still 1.3x the plan (the plan does not model the
+    waits the separation guarantee adds), so it is opt-in (`--model zones`) until it is."""
+    if model is not None:
+        if model not in ("chain", "zones"):
+            raise SolverError(f"unknown model '{model}' (expected chain or zones)")
+        return model
+    return "chain"
 
 
 def _supported(module, name: str, problem: Problem) -> None:
@@ -77,7 +87,7 @@ def plan_mission(mission: Mission, name: str = "gpgp",
     engine then solves `restrict(problem, state)` (gpgp: the surviving agents' planning
     agents re-coordinate with the same messages).  The plan's solver block says which
     bricks are out of reach and why ("dropped"), and which were placed already."""
-    problem = problem or derive_problem(mission, model=model_of(options.variant))
+    problem = problem or derive_problem(mission, model=model_of(options.variant, options.model))
     extra: dict[str, Any] = {}
     if state is not None:
         from planner.state import restrict
