@@ -39,7 +39,7 @@ def plans():
     missions = [(n, _shipped(n)) for n in SHIPPED] + [(m.name, m) for m in _random_missions()]
     for name, m in missions:
         for solver in ("gpgp", "auction", "exact"):
-            opts = SolveOptions(time_limit_s=3.0 if solver == "exact" else None)
+            opts = SolveOptions(time_limit_s=3.0 if solver == "exact" else None, model="zones")
             out[(name, solver)] = (m, *plan_mission(m, solver, opts))
     return out
 
@@ -79,8 +79,8 @@ def test_gpgp_ends_with_the_evaluators_schedule_in_its_order(plans):
 def test_zone_plans_are_deterministic():
     m = _shipped("paper_mission2")
     for solver in ("gpgp", "auction"):
-        a = plan_mission(m, solver)[1].schedule
-        b = plan_mission(m, solver)[1].schedule
+        a = plan_mission(m, solver, SolveOptions(model="zones"))[1].schedule
+        b = plan_mission(m, solver, SolveOptions(model="zones"))[1].schedule
         assert a == b, solver
 
 
