@@ -74,6 +74,11 @@ class Search:
         self.suffix_max = [0.0] * (self.n + 1)
         for k in range(self.n - 1, -1, -1):
             self.suffix_max[k] = max(self.suffix_max[k + 1], self.ends[k][3])
+        self._totals(mk, free)
+
+    def _totals(self, mk: float, free: list[float]) -> None:
+        """Quality, cost, makespan, per-agent load and the score of the loaded allocation."""
+        ev = self.ev
         self.q = sum(ev.option_quality[k][o] for k, o in enumerate(self.choice))
         self.c = sum(ev.option_cost[k][o] for k, o in enumerate(self.choice))
         self.makespan = mk
@@ -109,15 +114,7 @@ class Search:
                 mk = e[3]
         self.ends = ends
         self.free_after = tuple(free)
-        self.q = sum(ev.option_quality[k][o] for k, o in enumerate(self.choice))
-        self.c = sum(ev.option_cost[k][o] for k, o in enumerate(self.choice))
-        self.makespan = mk
-        self.busy = [0.0] * ev.n_agents
-        for k, o in enumerate(self.choice):
-            for a in ev.option_agents[k][o]:
-                self.busy[a] += self.length[k][o]
-        self.load_sq = sum(b * b for b in self.busy)
-        self.current = self._scored(self.q, self.makespan, self.c, sum(free), self.load_sq)
+        self._totals(mk, free)
 
     def try_reorder(self, order: Sequence[int], p0: int) -> Scored:
         """F and key of the current allocation in another priority order that agrees with
