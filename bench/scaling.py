@@ -304,15 +304,7 @@ def markdown(rows: list[Measurement], command: str, exact_limit: float, elapsed_
                     lines.append(f"| {n} | {a} | " + " | ".join(_mem(cell.get(lb))
                                                                for lb in labels) + " |")
         lines += ["", *target_lines(rs)]
-    bad = [r for r in rows if not r.check_ok]
-    lines += ["", f"Plans failing the checker, solver errors or timeouts: {len(bad)}."]
-    for r in bad[:20]:
-        lines.append(f"- {r.bricks} bricks, {r.agents} agents, {r.solver}: "
-                     f"{r.error or r.first_violation}")
-    if csv_path:
-        from bench.table1 import _rel
-        lines += ["", f"Per-solve results: `{_rel(csv_path)}`."]
-    return "\n".join(lines)
+    return "\n".join(lines + _footer(rows, csv_path))
 
 
 def target_lines(rs: list[Measurement]) -> list[str]:
@@ -396,15 +388,7 @@ def zones_markdown(rows: list[Measurement], command: str, exact_limit: float, el
             lines += ["", f"gpgp's mean gap to the best F found: {pct(mean)} over {len(gaps)} "
                           f"cells (target ≤ {100 * ZONE_TARGET_GAP:g} %: "
                           f"{'met' if mean <= ZONE_TARGET_GAP else 'NOT met'})."]
-    bad = [r for r in rows if not r.check_ok]
-    lines += ["", f"Plans failing the checker, solver errors or timeouts: {len(bad)}."]
-    for r in bad[:20]:
-        lines.append(f"- {r.bricks} bricks, {r.agents} agents, {r.solver}: "
-                     f"{r.error or r.first_violation}")
-    if csv_path:
-        from bench.table1 import _rel
-        lines += ["", f"Per-solve results: `{_rel(csv_path)}`."]
-    return "\n".join(lines)
+    return "\n".join(lines + _footer(rows, csv_path))
 
 
 def _fm(r: Measurement | None) -> str:
@@ -526,3 +510,16 @@ def _main_zones(sizes, agents, solvers, seed, criteria, exact_limit, heuristic_t
         update_section(ZONES_SECTION, body, out)
         print(f"updated section '{ZONES_SECTION}' of {out}", file=sys.stderr)
     return 1 if any(not r.check_ok for r in rows) else 0
+
+
+def _footer(rows, csv_path) -> list[str]:
+    """The closing lines of a scaling report: failed plans and where the raw rows are."""
+    bad = [r for r in rows if not r.check_ok]
+    lines = ["", f"Plans failing the checker, solver errors or timeouts: {len(bad)}."]
+    for r in bad[:20]:
+        lines.append(f"- {r.bricks} bricks, {r.agents} agents, {r.solver}: "
+                     f"{r.error or r.first_violation}")
+    if csv_path:
+        from bench.table1 import _rel
+        lines += ["", f"Per-solve results: `{_rel(csv_path)}`."]
+    return lines
