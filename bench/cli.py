@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import shlex
 import sys
+from pathlib import Path
 
 from planner.fields import InputError, Problem
 
@@ -163,6 +164,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     f.add_argument("--keep", metavar="DIR", help="keep every run's directory here")
     f.add_argument("--out", default=None, metavar="MD",
                    help="markdown file whose faults section is rewritten (default: print only)")
+    f.add_argument("--csv", metavar="PATH",
+                   help="per-run CSV, appended as runs end (default bench/results/faults.csv)")
+    f.add_argument("--render", metavar="CSV,...",
+                   help="no runs: rebuild the table from these stored CSVs (a campaign split "
+                        "over several processes)")
     f.set_defaults(handler=cmd_faults)
 
 
@@ -214,9 +220,13 @@ def cmd_faults(args: argparse.Namespace) -> int:
     if bad:
         raise InputError([Problem("--kinds", f"unknown fault kind(s) {', '.join(bad)} "
                                              f"(expected {', '.join(faults.KINDS)})")])
+    missing = [f for f in _names(args.render) or () if not Path(f).is_file()]
+    if missing:
+        raise InputError([Problem("--render", f"no such CSV file: {f}") for f in missing])
     return faults.main(runs=args.runs, speedup=args.speedup, kinds=kinds,
                        missions=_names(args.missions), out=args.out, seed=args.seed,
-                       keep=args.keep, command=_command())
+                       keep=args.keep, command=_command(), csv_path=args.csv,
+                       render_from=_names(args.render))
 
 
 def cmd_scaling(args: argparse.Namespace) -> int:

@@ -17,7 +17,9 @@ import time
 from dataclasses import dataclass, replace
 from pathlib import Path
 
-from bench.report import update_section
+from bench.report import RESULTS, update_section
+
+DEFAULT_CSV = RESULTS / "faults.csv"
 
 KINDS = ("grasp", "drop", "uav_death", "ugv_death", "loss", "outage", "mixture")
 MISSIONS = ("paper_mission1", "paper_mission2")
@@ -154,6 +156,67 @@ def one_run(mission, plan, kind: str, seed: int, speedup: float, makespan: float
                   [r.planning_s for r in out.replans], left, placed_twice, s.failure, wall_s)
 
 
+LIST_FIELDS = ("planning_s", "airborne_left", "placed_twice")
+CSV_FIELDS = tuple(RunRow.__dataclass_fields__)
+
+
+def row_cells(r: RunRow) -> list[str]:
+    """One CSV line of a run (lists joined with ';')."""
+    cells = []
+    for name in CSV_FIELDS:
+        v = getattr(r, name)
+        if name == "planning_s":
+            v = ";".join(f"{x:.6f}" for x in v)
+        elif name in LIST_FIELDS:
+            v = ";".join(v)
+        elif isinstance(v, float):
+            v = f"{v:.6g}"
+        elif v is None:
+            v = ""
+        cells.append(str(v))
+    return cells
+
+
+def read_rows(path: Path) -> list[RunRow]:
+    """The runs of a CSV written by `main` (the inverse of `row_cells`)."""
+    import csv
+
+    rows = []
+    with open(path, newline="", encoding="utf-8") as fh:
+        for d in csv.DictReader(fh):
+            def items(name):
+                return [x for x in d[name].split(";") if x]
+            rows.append(RunRow(d["mission"], d["kind"], int(d["seed"]), d["complete"] == "True",
+                               int(d["built"]), int(d["bound"]), int(d["slots"]),
+                               float(d["makespan_s"]) if d["makespan_s"] else None,
+                               int(d["replans"]), [float(x) for x in items("planning_s")],
+                               items("airborne_left"), items("placed_twice"), d["failure"],
+                               float(d["wall_s"])))
+    return rows
+
+
+def render(rows: list[RunRow], command: str) -> str:
+    """The faults section from stored runs (fault-free baselines are the 'none' rows)."""
+    base = {r.mission: r.makespan_s for r in rows if r.kind == "none" and r.makespan_s}
+    runs = [r for r in rows if r.kind != "none"]
+    seeds = sorted({r.seed for r in runs})
+    per = {}
+    for r in runs:
+        per[(r.mission, r.kind)] = per.get((r.mission, r.kind), 0) + 1
+    counts = sorted(set(per.values()))
+    failed = [r for r in runs if r.failure]
+    lines = [f"Measured with `{command}` ({'/'.join(map(str, counts))} seeded run(s) per fault "
+             f"kind and mission, seeds {seeds[0] if seeds else 0}..{seeds[-1] if seeds else 0}; "
+             "fault-free makespans "
+             + ", ".join(f"{m} {v:.1f} s" for m, v in sorted(base.items())) + ").", "",
+             summarise(runs, base)]
+    if failed:
+        lines += ["", "Runs that ended in a failure (the executive's first unrecovered reason):",
+                  ""]
+        lines += [f"- {r.mission} {r.kind} seed {r.seed}: {r.failure[:160]}" for r in failed]
+    return "\n".join(lines)
+
+
 def summarise(rows: list[RunRow], baseline: dict[str, float]) -> str:
     lines = ["| mission | fault | runs | complete walls | slots built / perfect re-planner "
              "| makespan overhead (median) | re-plans (mean) | re-planning time median / worst "
@@ -183,7 +246,18 @@ def summarise(rows: list[RunRow], baseline: dict[str, float]) -> str:
 
 def main(runs: int = 2, speedup: float = 20.0, kinds: list[str] | None = None,
          missions: list[str] | None = None, out: str | None = None, seed: int = 0,
-         keep: str | None = None, command: str = "", say=print) -> int:
+         keep: str | None = None, command: str = "", say=print,
+         csv_path: str | Path | None = None, render_from: list[str] | None = None) -> int:
+    """Run the campaign (each run appended to the CSV as it ends), or with `render_from`
+    rebuild the table from stored CSVs (campaigns run in several processes)."""
+    if render_from:
+        rows = [r for f in render_from for r in read_rows(Path(f))]
+        body = render(rows, command)
+        say(body)
+        if out:
+            update_section("faults", body, out)
+            say(f"wrote the faults section of {out}")
+        return 0
     from mortar.paths import MISSIONS as MISSION_DIR
     from planner.mission import load_mission
     from planner.solvers import plan_mission
@@ -193,11 +267,22 @@ def main(runs: int = 2, speedup: float = 20.0, kinds: list[str] | None = None,
     if bad:
         raise ValueError(f"unknown fault kind(s) {', '.join(bad)} (expected {', '.join(KINDS)})")
     keep_dir = Path(keep) if keep else None
+    import csv
     import tempfile
     tmp = tempfile.TemporaryDirectory(prefix="mortar-bench-faults-")
     out_dir = keep_dir or Path(tmp.name)
+    csv_file = Path(csv_path or DEFAULT_CSV)
+    csv_file.parent.mkdir(parents=True, exist_ok=True)
+    fh = open(csv_file, "w", newline="", encoding="utf-8")
+    writer = csv.writer(fh)
+    writer.writerow(CSV_FIELDS)
     rows: list[RunRow] = []
-    baseline: dict[str, float] = {}
+
+    def keep_row(row: RunRow) -> None:
+        rows.append(row)
+        writer.writerow(row_cells(row))
+        fh.flush()
+
     total = len(missions or MISSIONS) * (1 + len(kinds) * runs)
     done = 0
     started = time.monotonic()
@@ -205,20 +290,21 @@ def main(runs: int = 2, speedup: float = 20.0, kinds: list[str] | None = None,
         mission = load_mission(MISSION_DIR / f"{name}.yaml")
         plan = plan_mission(mission, "gpgp")[0]
         base = one_run(mission, plan, "none", 0, speedup, plan.metrics.makespan_s, out_dir)
+        base.makespan_s = base.makespan_s or plan.metrics.makespan_s
+        keep_row(base)
         done += 1
-        baseline[name] = base.makespan_s or plan.metrics.makespan_s
-        say(f"[{done}/{total}] {name} fault-free: makespan {baseline[name]:.1f} s, "
+        say(f"[{done}/{total}] {name} fault-free: makespan {base.makespan_s:.1f} s, "
             f"{base.built}/{base.slots} slots ({base.wall_s:.0f} s wall)")
         for kind in kinds:
             for k in range(runs):
                 try:
-                    row = one_run(mission, plan, kind, seed + k, speedup, baseline[name],
+                    row = one_run(mission, plan, kind, seed + k, speedup, base.makespan_s,
                                   out_dir)
                 except Exception as exc:  # noqa: BLE001 - a crashed run is a failed row
                     row = RunRow(name, kind, seed + k, False, 0, len(plan.bricks),
                                  len(plan.bricks), None, 0, [], [], [],
                                  f"crashed: {type(exc).__name__}: {exc}", 0.0)
-                rows.append(row)
+                keep_row(row)
                 done += 1
                 say(f"[{done}/{total}] {name} {kind} seed {seed + k}: "
                     f"{'complete' if row.complete else 'incomplete'}, {row.built}/{row.bound} "
@@ -226,12 +312,11 @@ def main(runs: int = 2, speedup: float = 20.0, kinds: list[str] | None = None,
                     + (f", FAILED: {row.failure[:80]}" if row.failure else "")
                     + (f", AIRBORNE: {row.airborne_left}" if row.airborne_left else "")
                     + f" ({row.wall_s:.0f} s wall, {time.monotonic() - started:.0f} s so far)")
-    table = summarise(rows, baseline)
-    say(table)
+    fh.close()
+    say(f"per-run CSV: {csv_file}")
+    body = render(rows, command)
+    say(body)
     if out:
-        body = (f"Measured with `{command}` (speed-up {speedup:g}, {runs} seeded run(s) per "
-                f"fault kind and mission, seeds {seed}..{seed + runs - 1}; fault-free makespans "
-                + ", ".join(f"{m} {v:.1f} s" for m, v in baseline.items()) + ").\n\n" + table)
         update_section("faults", body, out)
         say(f"wrote the faults section of {out}")
     tmp.cleanup()
