@@ -93,10 +93,20 @@ def perfect_bound(mission, result, run_dir: Path | None = None) -> int:
         colour = plan_bricks.get(b, {}).get("colour")
         if colour:
             taken.setdefault(colour, []).append(len(taken.get(colour, [])))
+    # a brick that fell onto the wall (its true resting place, from the world) blocks the
+    # unbuilt slots under it for any re-planner
+    from planner.debris import blocked_slots
+    wall = (result.summary.wall if result.summary else None) or {}
+    built = {x["id"] for x in wall.get("slots", []) if x.get("placed")} | set(placed)
+    blocked: dict[str, str] = {}
+    for d in wall.get("debris", []):
+        if d.get("colour") in mission.bricks:
+            blocked.update(blocked_slots(mission, built, tuple(d["position"][:2]),
+                                         d.get("yaw_deg", 0.0), d["colour"]))
     state = MissionState(mission.sha256, 0.0, 0, placed, (),
                          tuple(AgentState(a.id, a.id not in out, None, 0.0, None, out.get(a.id, ""))
                                for a in mission.agents),
-                         {c: tuple(v) for c, v in taken.items()}, {})
+                         {c: tuple(v) for c, v in taken.items()}, {}, blocked)
     r = restrict(derive_problem(mission), state, mission)
     return len(r.placed) + len(r.problem.bricks)
 

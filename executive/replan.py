@@ -79,7 +79,8 @@ def carried_brick(runner, plan: Plan, finished: dict[str, float], placed: set[st
 
 def live_state(mission, plan: Plan, version: int, t_s: float, runners, finished,
                pile_taken: set[tuple[str, int]], lost: dict[str, str],
-               lost_t: dict[str, float] | None = None) -> MissionState:
+               lost_t: dict[str, float] | None = None,
+               blocked: dict[str, str] | None = None) -> MissionState:
     """The executive's knowledge now, as the planner reads it."""
     placed = placed_bricks(finished)
     held = {r.id: None if r.out else carried_brick(r, plan, finished, placed, lost_t)
@@ -102,7 +103,8 @@ def live_state(mission, plan: Plan, version: int, t_s: float, runners, finished,
             agents.append(AgentState(a.id, False, None, t_s, None, "not in the plan"))
     return MissionState(mission.sha256, t_s, version, tuple(sorted(placed)), (),
                         tuple(agents), {c: tuple(v) for c, v in taken.items()},
-                        {b: why for b, why in lost.items() if b not in placed})
+                        {b: why for b, why in lost.items() if b not in placed},
+                        {b: why for b, why in (blocked or {}).items() if b not in placed})
 
 
 def changes(old: Plan, new: Plan) -> list[str]:
@@ -180,6 +182,7 @@ class Recoverer:
         self.pile_taken: set[tuple[str, int]] = set()
         self.lost: dict[str, str] = {}
         self.lost_t: dict[str, float] = {}       # plan clock when each was lost
+        self.blocked: dict[str, str] = {}        # unbuilt slots a lost brick lies on
         self.missed: dict[tuple[str, int], int] = {}   # pile position -> grasps missed there
         self.repeats: dict[tuple, int] = {}      # (agent, kind, action) -> failures
         self.recovered: list[str] = []
@@ -233,11 +236,13 @@ class Recoverer:
             if lost:
                 self.lost[lost] = exc.reason
                 self._taken(plan, lost)
+                self._fell(plan, lost, r, t)
         if d.agent_out:
             held = carried_brick(r, plan, board.finished, placed_bricks(board.finished))
             if held:
                 self.lost[held] = f"its carrier {r.id} is out ({exc.kind})"
                 self._taken(plan, held)
+                self._fell(plan, held, r, t)
             r.retire(d.command, f"{exc.kind}: {exc.reason}")
             board.free(r.id)
             board.positions.pop(r.id, None)
@@ -256,6 +261,29 @@ class Recoverer:
         info = plan.bricks.get(brick, {})
         if info.get("pile_index", -1) >= 0:
             self.pile_taken.add((info["colour"], int(info["pile_index"])))
+
+    def _fell(self, plan: Plan, brick: str, r, t: float) -> None:
+        """A lost brick fell under its carriers (their last known positions): the unbuilt
+        slots it may lie on are blocked for every later plan (planner/debris.py)."""
+        from planner.debris import blocked_slots
+
+        info = plan.bricks.get(brick, {})
+        if not info.get("colour") or info["colour"] not in self.replanner.mission.bricks:
+            return
+        known = self.ex.ctx.board.positions
+        pts = [known[a] for a in info.get("agents", []) if a in known]
+        if not pts and r.position() is not None:
+            pts = [r.position()]
+        if not pts:
+            return
+        xy = (sum(p[0] for p in pts) / len(pts), sum(p[1] for p in pts) / len(pts))
+        placed = placed_bricks(self.ex.ctx.board.finished)
+        for slot, why in blocked_slots(self.replanner.mission, placed, xy,
+                                       float(info.get("yaw_deg", 0.0)), info["colour"],
+                                       f"lost brick {brick} may lie on it").items():
+            if slot not in self.blocked:
+                self.blocked[slot] = why
+                self._log(t, r.id, "", "blocked", f"{slot}: {why}")
 
     def _now(self) -> float:
         ex = self.ex
@@ -338,7 +366,8 @@ class Recoverer:
         self.pile_taken |= picked_positions(ex.plan, board.finished)
         version = len(self.versions) + 1
         self.state = live_state(self.replanner.mission, ex.plan, version - 1, t, ex.runners,
-                                board.finished, self.pile_taken, self.lost, self.lost_t)
+                                board.finished, self.pile_taken, self.lost, self.lost_t,
+                                self.blocked)
         reason = ", ".join(dict.fromkeys(self.reasons)) or "re-plan"
         self.current = Replan(version, t, reason)
         self.current.state_file = self.replanner.start(self.state)

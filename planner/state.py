@@ -43,6 +43,7 @@ class MissionState:
     agents: tuple[AgentState, ...] = ()
     pile_taken: dict[str, tuple[int, ...]] = field(default_factory=dict)  # colour -> indices
     lost: dict[str, str] = field(default_factory=dict)  # brick -> how its brick was lost
+    blocked: dict[str, str] = field(default_factory=dict)  # slot -> what lies on it (debris)
 
     def agent(self, agent_id: str) -> AgentState | None:
         return next((a for a in self.agents if a.id == agent_id), None)
@@ -85,11 +86,12 @@ def restrict(problem: Problem, state: MissionState, mission: Mission) -> Restric
     Placed bricks go (their enables are satisfied); agents out are removed with every
     option they take part in; a brick with no option left is dropped (an orange brick with
     fewer than two UAVs); a brick whose support is neither placed nor still planned is
-    dropped; when a pile has fewer bricks left than the wall still needs, the highest of
+    dropped; a slot a fallen brick lies on (`blocked`) is dropped; when a pile has fewer bricks left than the wall still needs, the highest of
     those bricks go; a carried brick keeps only its carrier's option with GP and PU done
     (duration 0) and comes first in its carrier's order; each agent starts no earlier than
     its ready time."""
     placed = _placed_set(state)
+    blocked = {b: why for b, why in state.blocked.items() if b not in placed}
     out_agents = {a.id: a.reason or "not available" for a in state.agents if not a.available}
     carriers: dict[str, set[str]] = {}
     for a in state.agents:
@@ -101,6 +103,9 @@ def restrict(problem: Problem, state: MissionState, mission: Mission) -> Restric
     need: dict[str, int] = {}
     for b in problem.bricks:
         if b.id in placed:
+            continue
+        if b.id in blocked:
+            dropped[b.id] = f"its slot is blocked: {blocked[b.id]}"
             continue
         if b.id in carried:
             agent = carried[b.id]
@@ -216,6 +221,7 @@ def state_to_dict(s: MissionState) -> dict:
                    for a in s.agents},
         "pile_taken": {c: sorted(set(v)) for c, v in sorted(s.pile_taken.items())},
         "lost": dict(s.lost),
+        **({"blocked": dict(s.blocked)} if s.blocked else {}),
     }
 
 
@@ -283,10 +289,14 @@ def state_from_dict(data, file: str = "") -> MissionState:
     lr = r.mapping("lost")
     lost = {str(k): lr.string(k) for k in list(lr.data)}
     lr.finish()
+    br = r.mapping("blocked")
+    blocked = {str(k): br.string(k) for k in list(br.data)}
+    br.finish()
     r.finish()
     if problems:
         raise InputError(problems)
-    return MissionState(sha, t_s, version, placed, in_progress, tuple(agents), taken, lost)
+    return MissionState(sha, t_s, version, placed, in_progress, tuple(agents), taken, lost,
+                        blocked)
 
 
 def read_state(path: str | Path) -> MissionState:
@@ -318,6 +328,9 @@ def check_state(mission: Mission, state: MissionState, file: str = "") -> list[F
     for i, b in enumerate(state.placed):
         if b not in bricks:
             out.append(FieldProblem(f"placed[{i}]", f"no brick {b} in the wall", file))
+    for b in state.blocked:
+        if b not in bricks:
+            out.append(FieldProblem(f"blocked.{b}", f"no brick {b} in the wall", file))
     for a in state.agents:
         if a.id not in team:
             out.append(FieldProblem(f"agents.{a.id}", "not in the mission's team", file))

@@ -104,6 +104,7 @@ class WorldReport:
     ok: bool
     fence_breaches: list[dict] = field(default_factory=list)   # vehicle, t, position, ...
     signing: dict[str, dict[str, int]] = field(default_factory=dict)  # agent -> counts
+    debris: list[dict] = field(default_factory=list)   # dropped bricks: id, colour, where
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -401,4 +402,9 @@ class World:
                            None if self.min_separation is None else round(self.min_separation, 3),
                            {k: round(v, 3) for k, v in sorted(self.pair_min.items())},
                            PLACE_TOL, ok, [dict(b) for b in self.fence_breaches],
-                           {a: dict(c) for a, c in sorted(self.signing.items())})
+                           {a: dict(c) for a, c in sorted(self.signing.items())},
+                           [{"brick": b.id, "colour": b.colour,
+                             "position": [round(v, 4) for v in b.centre],
+                             "yaw_deg": round(math.degrees(b.yaw), 2)}
+                            for b in sorted(self.bricks.values(), key=lambda b: b.id)
+                            if b.state == "dropped"])

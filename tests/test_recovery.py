@@ -193,6 +193,25 @@ def test_a_uav_dying_leaves_the_survivors_to_build_what_they_can(mission, plan, 
     no_vehicle_airborne(result)
 
 
+def test_a_carrier_dying_over_the_slot_leaves_its_brick_there_and_nothing_on_it(
+        mission, plan, tmp_path):
+    # uav2 dies in the joint descent of the orange B1.3 (flown about 95-101 s after the
+    # start, the mock clock runs ~3.6 s ahead of the plan clock): the brick
+    # falls into its slot; no spare could go there, so neither it nor what rests on it is
+    # built — nobody stacks bricks on the fallen one
+    result = fly_in_mock(mission, plan, tmp_path, SPEEDUP, "px4", progress=False, say=quiet,
+                         faults=Faults(die={"uav2": 100.0}), replan="gpgp")
+    s = result.summary
+    assert any(e["detail"].startswith("B1.3: lost brick B1.3 may lie on it")
+               for e in events(result, "blocked"))
+    assert s.out_of_reach["B1.3"].startswith("its slot is blocked")
+    built = {x["id"] for x in s.wall["slots"] if x["placed"]}
+    assert built == {"B1.1", "B1.2", "B1.4"}
+    assert wall_verdict(s)[1], s.wall                  # what was built is right
+    assert s.best_allowed and not s.failure
+    no_vehicle_airborne(result)
+
+
 def test_the_safe_state_when_the_policy_gives_up(mission, plan, tmp_path):
     m = replace(mission, recovery=replace(mission.recovery,
                                           responses=(("link_lost", "safe_stop"),)))

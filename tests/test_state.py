@@ -188,3 +188,44 @@ def test_gpgp_replans_by_recoordination_among_the_survivors(m2):
     hellos = [m for m in result.trace if m["type"] == "Hello"]
     assert {h["sender"]: h["payload"]["ready_s"] for h in hellos}["uav1"] == 95.0
     assert check_plan(m2, plan, st) == []
+
+
+def test_a_brick_fallen_onto_the_wall_blocks_the_slots_under_it(m1):
+    from planner.debris import blocked_slots
+    from planner.wall import wall_bricks
+
+    slots = {b.id: b for b in wall_bricks(m1)}
+    b13 = slots["B1.3"]
+    # an orange brick lost in its own descent lies over its slot (and nothing else)
+    over = blocked_slots(m1, {"B1.1", "B1.2"}, b13.centre[:2], b13.yaw_deg, "orange")
+    assert set(over) == {"B1.3"} and "fell at" in over["B1.3"]
+    # a red brick that fell onto a built B1.1 lies under B2.1's slot, not in B1.1's
+    b11 = slots["B1.1"]
+    on_top = blocked_slots(m1, {"B1.1"}, b11.centre[:2], b11.yaw_deg, "red")
+    assert "B1.1" not in on_top and "B2.1" in on_top
+    # one that fell a metre beside the wall blocks nothing
+    assert blocked_slots(m1, set(), (b13.centre[0], b13.centre[1] + 1.0), 0.0, "orange") == {}
+
+
+def test_blocked_slot_is_dropped_with_what_rests_on_it(m1):
+    p = derive_problem(m1)
+    st = replace(state(m1, placed=("B1.1", "B1.2")), blocked={"B1.3": "lost brick B1.3 lies on it"})
+    r = restrict(p, st, m1)
+    assert r.dropped["B1.3"].startswith("its slot is blocked: lost brick B1.3")
+    assert "rests on" in r.dropped["B2.2"]
+    assert "B1.4" not in r.dropped
+    plan, _ = plan_mission(m1, "gpgp", SolveOptions(), state=st)
+    assert "B1.3" not in plan.bricks and check_plan(m1, plan, st) == []
+
+
+
+def test_state_file_keeps_blocked_slots(tmp_path, m1):
+    st = replace(state(m1, placed=("B1.1",)), blocked={"B2.1": "a red brick lies on it"})
+    path = tmp_path / "s.json"
+    write_state(st, path)
+    assert read_state(path) == st
+    bad = json.loads(path.read_text())
+    bad["blocked"] = {"B9.9": "x"}
+    path.write_text(json.dumps(bad))
+    from planner.state import check_state
+    assert any("B9.9" in p.message for p in check_state(m1, read_state(path)))
