@@ -87,7 +87,7 @@ def test_a_vehicle_still_closing_in_is_not_steady():
 # --- the UGV follower on a rover with a dead band ------------------------------------------
 
 def drive(follower, x, y, yaw, dead_band=0.08, bias=0.02, yaw_dead_band=0.02, side_slip=0.0,
-          t_max=120.0):
+          t_max=120.0, trace=None):
     lim = follower.lim
     v = 0.0
     dt, t = 0.02, 0.0
@@ -102,6 +102,8 @@ def drive(follower, x, y, yaw, dead_band=0.08, bias=0.02, yaw_dead_band=0.02, si
         y += v * math.sin(yaw) * dt + side_slip * math.cos(yaw) * dt * (abs(v) > 0.05)
         yaw += w * dt
         t += dt
+        if trace is not None:
+            trace.append(Pose(x, y, yaw))
     return None, Pose(x, y, yaw)
 
 
@@ -368,3 +370,17 @@ def test_gusts_push_a_hovering_copter_only_when_switched_on():
         return w
     assert worst(Realism()) < 1e-9
     assert 0.01 < worst(Realism(gust_accel=0.5)) < 0.5
+
+
+def test_a_goal_just_behind_is_nudged_in_reverse_without_turning():
+    # 2.5 cm past the goal, heading right (the overshoot a rover with a dead band and a
+    # speed bias leaves): reverse onto it instead of a half turn each way
+    f = PathFollower(GOAL, LIM, tol_m=0.02, tol_yaw=0.01, min_speed=0.12, min_yaw_rate=0.06)
+    trace = []
+    c, pose = drive(f, GOAL.x + 0.025, GOAL.y + 0.005, 0.004, trace=trace)
+    assert c is not None and c.done, c
+    assert f.approaches == 1                                   # one nudge ...
+    assert max(abs(p.yaw) for p in trace) < 0.05               # ... and no turn
+    assert min(p.x for p in trace) < GOAL.x + 0.02             # it did move back
+    along, cross, head = f.errors(pose)
+    assert abs(along) <= 0.02 and abs(cross) <= 0.02 and abs(head) <= 0.01

@@ -12,7 +12,11 @@ the final approach and the final turn command at least `min_speed` / `min_yaw_ra
 while outside the tolerance.  A drive that ends off the goal (cross-track error, or
 pushed off while turning) re-approaches from where it stands, up to `attempts` times in
 all (a final approach that takes longer than FINAL_APPROACH_S counts as one); then the
-command says `failed` with the errors.
+command says `failed` with the errors.  A goal close by (NUDGE_M), straight ahead or
+behind with the heading about right, is re-approached by a *nudge* — forward or in
+reverse along the goal heading, at least `min_speed` — instead of turning to face it:
+facing a goal 2 cm behind is a half turn each way, and every turn in place pushes a
+skid-steer rover off by about as much as it corrects.
 """
 
 from __future__ import annotations
@@ -27,6 +31,8 @@ K_ALONG = 1.0          # along-track error -> speed (1/s)
 K_HEADING = 2.5        # heading error -> yaw rate (1/s)
 K_CROSS = 1.5          # cross-track error -> heading correction (rad/m)
 FINAL_APPROACH_S = 10.0  # a final approach (after the profile) longer than this starts over
+NUDGE_M = 0.25         # a goal this close, ahead or behind, is reached without turning
+NUDGE_HEADING = 0.05   # rad: ... when the heading is this close to the goal's
 
 
 @dataclass(frozen=True)
@@ -105,13 +111,18 @@ class PathFollower:
             self.phase = "align"
             self._turn_profile(pose.yaw, self.goal.yaw, t)
             return None
+        along, cross, head = self.errors(pose)
         if self.approaches >= self.attempts:
-            along, cross, head = self.errors(pose)
             self.phase = "failed"
             return Command(0.0, 0.0, False,
                            f"did not reach the goal pose after {self.approaches} approach(es): "
                            f"along-track {along:+.3f} m, cross-track {cross:+.3f} m, heading "
                            f"{head:+.3f} rad (tolerance {self.tol_m:g} m, {self.tol_yaw:g} rad)")
+        if dist <= NUDGE_M and abs(cross) <= self.tol_m and abs(head) <= NUDGE_HEADING:
+            self.phase = "nudge"
+            self.approaches += 1
+            self._t0 = t
+            return None
         self.phase = "face"
         self._turn_profile(pose.yaw, math.atan2(self.goal.y - pose.y, self.goal.x - pose.x), t)
         return None
@@ -126,6 +137,16 @@ class PathFollower:
             along, cross, head = self.errors(pose)
             return Command(0.0, 0.0, False, "drive failed: along-track "
                            f"{along:+.3f} m, cross-track {cross:+.3f} m")
+        if self.phase == "nudge":
+            along, _cross, _head = self.errors(pose)
+            if abs(along) <= self.tol_m / 2 or t - self._t0 > FINAL_APPROACH_S:
+                self.phase = "align"              # checks along, cross and heading
+                self._turn_profile(pose.yaw, g.yaw, t)
+                return Command(0.0, 0.0)
+            speed = -math.copysign(max(min(K_ALONG * abs(along), self.lim.v), self.min_speed),
+                                   along)
+            rate = K_HEADING * wrap(g.yaw - pose.yaw)
+            return Command(speed, _clamp(rate, self.lim.yaw_rate))
         if self.phase in ("face", "align"):
             p, v, _ = self._profile.at_time(t - self._t0)
             ref = wrap(self._turn_from + p[0])
