@@ -127,9 +127,10 @@ class Runner:
             elapsed = self.t - self.ctx.board.started[self.current.id]
             raise self.fail(f"timed out after {elapsed:.1f} s (planned {planned:.1f} s, limit "
                             f"{action_timeout(self.current, self.cfg):.1f} s)", "timeout")
-        self.check_battery()
-        self.check_mode()
-        self.check_payload()
+        if not self.out:                # a retiring vehicle is only told to land and watched
+            self.check_battery()
+            self.check_mode()
+            self.check_payload()
         pos = self.position()
         if pos is not None and not self.out:        # an out vehicle claims no space
             self.ctx.board.positions[self.id] = pos

@@ -212,6 +212,40 @@ def test_a_carrier_dying_over_the_slot_leaves_its_brick_there_and_nothing_on_it(
     no_vehicle_airborne(result)
 
 
+def test_a_low_battery_lands_the_uav_and_the_others_carry_on(mission, plan, tmp_path):
+    # uav1 starts at 45 % (its battery_min_pct is 40): after about a minute in the air it
+    # is told to land and is out; the others re-plan (ArduPilot flavour)
+    result = fly_in_mock(mission, plan, tmp_path, SPEEDUP, "ardupilot", progress=False,
+                         say=quiet, faults=Faults(low_battery={"uav1": 45.0}), replan="gpgp")
+    out, s = result.outcome, result.summary
+    assert "battery_low" in out.out["uav1"] and "below battery_min_pct" in out.out["uav1"]
+    assert "uav1" in {e["agent"] for e in events(result, "landed")}
+    assert out.replans and "uav1 battery_low" in out.replans[0].reason
+    built = {x["id"] for x in s.wall["slots"] if x["placed"]}
+    assert built == set(plan.bricks) - set(s.out_of_reach) and "B1.3" not in built
+    assert wall_verdict(s)[1] and s.best_allowed and not s.failure
+    no_vehicle_airborne(result)
+
+
+def test_the_ugv_dying_leaves_its_bricks_to_the_uavs(tmp_path):
+    # paper_mission2 (the UGV has work there), ArduPilot flavour: ugv1 dies at 60 s
+    from mortar.paths import MISSIONS
+    from planner.mission import load_mission
+
+    m2 = load_mission(MISSIONS / "paper_mission2.yaml")
+    plan2 = plan_of(m2)
+    assert any(i["agents"] == ["ugv1"] for i in plan2.bricks.values())
+    result = fly_in_mock(m2, plan2, tmp_path, SPEEDUP, "ardupilot", progress=False,
+                         say=quiet, faults=Faults(die={"ugv1": 60.0}), replan="gpgp")
+    out, s = result.outcome, result.summary
+    assert "link" in out.out["ugv1"]
+    assert any("ugv1 ->" in m for r in out.replans for m in r.moved)
+    built = {x["id"] for x in s.wall["slots"] if x["placed"]}
+    assert built == set(plan2.bricks) - set(s.out_of_reach)
+    assert wall_verdict(s)[1] and s.best_allowed and not s.failure
+    no_vehicle_airborne(result)
+
+
 def test_the_safe_state_when_the_policy_gives_up(mission, plan, tmp_path):
     m = replace(mission, recovery=replace(mission.recovery,
                                           responses=(("link_lost", "safe_stop"),)))
