@@ -211,9 +211,11 @@ class Recoverer:
             self._log(t, r.id, "", "out", f"[{exc.kind}] {exc.reason}")
             return None
         key = (r.id, exc.kind, exc.action)
-        self.repeats[key] = self.repeats.get(key, 0) + 1
+        # a joint grasp that failed on the partner's end is not this vehicle's repeat
+        if not (exc.kind == "grasp_missed" and getattr(r, "grasp_held", False)):
+            self.repeats[key] = self.repeats.get(key, 0) + 1
         d = decide(exc.kind, self.policy, len(self.replans), r.link.alive(),
-                   exc.kind == "mode_lost", self.repeats[key])
+                   exc.kind == "mode_lost", self.repeats.get(key, 1))
         if d.response == "safe_stop":
             return exc
         self._log(t, r.id, exc.action, "failed", f"[{exc.kind}] {exc.reason}")

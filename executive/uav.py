@@ -302,24 +302,34 @@ class UavRunner(Runner):
 
     def pick_up(self, a: Action) -> Iterator:
         """Descend, grab, confirm; a grasp not confirmed: open, climb, locate the brick
-        again and retry, up to `retries` times (joint partners retry together), then
-        escalate (grasp_missed)."""
+        again and retry, up to `retries` times, then escalate (grasp_missed).  Joint
+        partners retry together: one that holds its end keeps it (and stays down) while
+        the other retries, so each attempt only has to win the missing end."""
         yaw = math.radians(a.yaw_deg)
         low = self.body_point((a.target[0], a.target[1], self._grip_height(a)), yaw)
         retries = self.grasp_retries()
+        self.grasp_held = False
+        keep = False          # a joint partner that holds its end keeps it while the other retries
+        solo = False          # ... and the other's retry moves are its own (not synchronised)
         for attempt in range(retries + 1):
             started = self.now
-            yield from self.fly(self.trimmed(low), "descend" if attempt == 0
-                                else f"descend{attempt}")
-            yield from self.settle("over the brick", low)
+            if keep and self.link.tel.gripper not in (None, GRIPPER_HOLDING):
+                keep = False                       # its end slipped meanwhile: grab again here
+            if not keep:
+                yield from self.fly(self.trimmed(low), "descend" if attempt == 0
+                                    else f"descend{attempt}", sync=not solo)
+                yield from self.settle("over the brick", low)
             yield from self.meet("grab" if attempt == 0 else f"grab{attempt}")
-            try:
-                yield from self.grip(True, a)
+            if keep:
                 held, why = True, ""
-            except ActionFailed as exc:
-                if exc.kind != "grasp_missed":
-                    raise
-                held, why = False, exc.reason
+            else:
+                try:
+                    yield from self.grip(True, a)
+                    held, why = True, ""
+                except ActionFailed as exc:
+                    if exc.kind != "grasp_missed":
+                        raise
+                    held, why = False, exc.reason
             r = yield from self.meet("held" if attempt == 0 else f"held{attempt}",
                                      1.0 if held else 0.0)
             all_held = held if r is None else all(v > 0 for v in r.arrived.values())
@@ -327,13 +337,20 @@ class UavRunner(Runner):
                 self.carrying = a.brick
                 break
             if attempt == retries:
+                self.grasp_held = held             # the miss was the partner's, not ours
                 raise self.fail(f"{why or 'a partner did not confirm its grasp'} "
                                 f"({retries + 1} attempt(s))", "grasp_missed")
             self.log("retry", f"grasp {attempt + 2}/{retries + 1}: "
-                     + (why or "a partner missed its grasp"))
+                     + (why or "a partner missed its grasp, holding my end"))
+            if held and r is not None:
+                keep = True
+                if self.deadline is not None:     # and the partner's retry is not either
+                    self.deadline += self.now - started + (a.end_s - a.start_s)
+                continue
+            solo = r is not None and any(v > 0 for k, v in r.arrived.items() if k != self.id)
             if held or self.link.tel.gripper is not None:
                 yield from self.open_gripper()
-            yield from self.fly(_lift(low, RETRY_CLIMB_M), f"retry{attempt}")
+            yield from self.fly(_lift(low, RETRY_CLIMB_M), f"retry{attempt}", sync=not solo)
             if self.deadline is not None:         # a retry is not this action overrunning
                 self.deadline += self.now - started
         yield from self.climb_to(self.cruise(a), "climb")

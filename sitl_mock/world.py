@@ -12,7 +12,7 @@ from planner.mission import Mission
 
 GRAB_XY_TOL = 0.25        # m, gripping point to a brick's grip point, horizontally
 GRAB_Z_TOL = 0.30         # m, UAV gripping point to the brick's top surface
-PAIR_WINDOW_S = 5.0       # s (sim): both ends of a 2-carrier brick must be gripped within it
+PAIR_WINDOW_S = 20.0      # s (sim): both ends of a 2-carrier brick must be gripped within it
 PAIR_SPAN_TOL = 0.30      # m: a 2-carrier brick drops when the carriers' distance deviates more
 PLACE_TOL = geometry.SLOT_TOL_M   # m: a slot is built right when its brick lies this close
 YAW_TOL_DEG = 10.0        # deg: a slot is built right when its brick lies this well aligned

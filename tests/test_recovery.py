@@ -121,6 +121,24 @@ def test_a_missed_grasp_is_retried_and_the_wall_is_built(mission, plan, tmp_path
     no_vehicle_airborne(result)
 
 
+def test_a_joint_partner_keeps_its_end_while_the_other_retries(mission, plan, tmp_path):
+    # gripper failures p = 0.2, seed 30: the world's draws give the two grabs before it a
+    # hold and exactly one miss on one end of the orange B1.3 (later grabs may miss too)
+    result = fly_in_mock(mission, plan, tmp_path, SPEEDUP, "px4", progress=False, say=quiet,
+                         faults=Faults(gripper_failure_p=0.2, seed=30), replan="gpgp")
+    retries = [e for e in events(result, "retry") if e["action"].endswith("/B1.3")]
+    assert len(retries) == 2
+    holder = [e for e in retries if "holding my end" in e["detail"]]
+    missed = [e for e in retries if "not confirmed" in e["detail"]]
+    assert len(holder) == 1 and len(missed) == 1 and holder[0]["agent"] != missed[0]["agent"]
+    # the holder grabbed once; the other end was grabbed again
+    grabs = [e["agent"] for e in events(result, "grab") if e["action"].endswith("PU/B1.3")]
+    assert grabs.count(holder[0]["agent"]) == 1 and grabs.count(missed[0]["agent"]) == 1
+    complete, right = wall_verdict(result.summary)
+    assert complete and right and result.ok
+    no_vehicle_airborne(result)
+
+
 def test_without_retries_a_missed_grasp_is_re_planned_around(mission, plan, tmp_path):
     m = replace(mission, recovery=replace(mission.recovery, gripper_retries=0))
     m = with_spares(m, green=1, red=1)

@@ -8,7 +8,7 @@ import math
 import pytest
 
 from planner import wall as geometry
-from sitl_mock.world import CLOSED, HOLDING, OPEN, World
+from sitl_mock.world import CLOSED, HOLDING, OPEN, PAIR_WINDOW_S, World
 
 OFFSET = 0.3   # UAV gripping point below the vehicle
 
@@ -91,9 +91,10 @@ def test_orange_second_end_too_late(world):
     b = world.bricks["orange#0"]
     left, right = geometry.grip_offsets(b.length, 2)
     world.grab("uav1", grip_above(b, left), 0.0, 0.0)
-    changed = world.update(5.5, {"uav1": (grip_above(b, left), 0.0)}, {})
+    assert not world.update(PAIR_WINDOW_S - 0.5, {"uav1": (grip_above(b, left), 0.0)}, {})
+    changed = world.update(PAIR_WINDOW_S + 0.5, {"uav1": (grip_above(b, left), 0.0)}, {})
     assert "uav1" in changed and world.gripper_state("uav1") == CLOSED
-    assert world.grab("uav2", grip_above(b, right), 0.0, 5.6) == HOLDING
+    assert world.grab("uav2", grip_above(b, right), 0.0, PAIR_WINDOW_S + 0.6) == HOLDING
     assert b.state == "pile"
 
 
