@@ -384,3 +384,17 @@ def test_a_goal_just_behind_is_nudged_in_reverse_without_turning():
     assert min(p.x for p in trace) < GOAL.x + 0.02             # it did move back
     along, cross, head = f.errors(pose)
     assert abs(along) <= 0.02 and abs(cross) <= 0.02 and abs(head) <= 0.01
+
+
+def test_a_goal_just_beside_the_track_is_reached_by_backing_off():
+    # 2.1 cm to the side of the goal, heading right (realism run paper_mission2 ardupilot
+    # seed 6 failed here after 3 quarter turns each way): reverse, then a short line on
+    f = PathFollower(GOAL, LIM, tol_m=0.02, tol_yaw=0.01, min_speed=0.12, min_yaw_rate=0.06)
+    trace = []
+    c, pose = drive(f, GOAL.x + 0.001, GOAL.y - 0.021, -0.009, trace=trace)
+    assert c is not None and c.done, c
+    assert f.approaches == 1
+    assert max(abs(p.yaw) for p in trace) < 0.15               # no quarter turns
+    assert min(p.x for p in trace) < GOAL.x - 0.4              # it backed off
+    along, cross, head = f.errors(pose)
+    assert abs(along) <= 0.02 and abs(cross) <= 0.02 and abs(head) <= 0.01

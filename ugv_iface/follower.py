@@ -16,7 +16,10 @@ command says `failed` with the errors.  A goal close by (NUDGE_M), straight ahea
 behind with the heading about right, is re-approached by a *nudge* — forward or in
 reverse along the goal heading, at least `min_speed` — instead of turning to face it:
 facing a goal 2 cm behind is a half turn each way, and every turn in place pushes a
-skid-steer rover off by about as much as it corrects.
+skid-steer rover off by about as much as it corrects.  A goal close by but a few cm to
+the side (a skid-steer cannot move sideways) is approached again as a driver parks:
+reverse BACKOFF_M along the goal heading, then drive the short line onto the goal, whose
+cross-track feedback takes the offset out.
 """
 
 from __future__ import annotations
@@ -33,6 +36,7 @@ K_CROSS = 1.5          # cross-track error -> heading correction (rad/m)
 FINAL_APPROACH_S = 10.0  # a final approach (after the profile) longer than this starts over
 NUDGE_M = 0.25         # a goal this close, ahead or behind, is reached without turning
 NUDGE_HEADING = 0.05   # rad: ... when the heading is this close to the goal's
+BACKOFF_M = 0.5        # a goal close by but beside the track: back off this far, come again
 
 
 @dataclass(frozen=True)
@@ -118,9 +122,12 @@ class PathFollower:
                            f"did not reach the goal pose after {self.approaches} approach(es): "
                            f"along-track {along:+.3f} m, cross-track {cross:+.3f} m, heading "
                            f"{head:+.3f} rad (tolerance {self.tol_m:g} m, {self.tol_yaw:g} rad)")
-        if dist <= NUDGE_M and abs(cross) <= self.tol_m and abs(head) <= NUDGE_HEADING:
-            self.phase = "nudge"
-            self.approaches += 1
+        if dist <= NUDGE_M and abs(head) <= NUDGE_HEADING:
+            if abs(cross) <= self.tol_m:
+                self.phase = "nudge"
+                self.approaches += 1
+            else:
+                self.phase = "backoff"             # the line after it counts as the approach
             self._t0 = t
             return None
         self.phase = "face"
@@ -147,6 +154,14 @@ class PathFollower:
                                    along)
             rate = K_HEADING * wrap(g.yaw - pose.yaw)
             return Command(speed, _clamp(rate, self.lim.yaw_rate))
+        if self.phase == "backoff":
+            along, _cross, _head = self.errors(pose)
+            rest = -BACKOFF_M - along             # to go along the goal heading (reverse < 0)
+            if abs(rest) <= self.tol_m * 2 or t - self._t0 > FINAL_APPROACH_S:
+                return self._start_line(pose, t)
+            speed = math.copysign(max(min(K_ALONG * abs(rest), self.lim.v), self.min_speed),
+                                  rest)
+            return Command(speed, _clamp(K_HEADING * wrap(g.yaw - pose.yaw), self.lim.yaw_rate))
         if self.phase in ("face", "align"):
             p, v, _ = self._profile.at_time(t - self._t0)
             ref = wrap(self._turn_from + p[0])
