@@ -120,7 +120,7 @@ class Runner:
         if not self.link.alive(now):
             silence = self.link.silence_s(now)
             what = "never answered" if silence == float("inf") else \
-                f"no heartbeat for {silence:.1f} s"
+                f"nothing heard for {silence:.1f} s"
             raise self.fail(f"link lost ({what})", "link_lost")
         if self.deadline is not None and now > self.deadline and self.current:
             planned = self.current.end_s - self.current.start_s

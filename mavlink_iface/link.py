@@ -222,6 +222,8 @@ class Link:
         t = self._tel
         with self._lock:
             t.received[kind] = now
+            if msg.get_srcComponent() == self.component_id:
+                t.heard_t = now
             if kind == "HEARTBEAT":
                 if msg.get_srcComponent() != self.component_id:
                     return
@@ -297,16 +299,21 @@ class Link:
         return self._tel
 
     def alive(self, now: float | None = None) -> bool:
-        """A heartbeat arrived within the heartbeat timeout."""
-        hb = self._tel.heartbeat_t
+        """Connected (a heartbeat came) and the autopilot was heard — a heartbeat or any
+        other message of it — within the heartbeat timeout.  Counting every message, not
+        only the 1 Hz heartbeat, keeps a lossy link alive: at 20 % loss three heartbeats
+        in a row go missing about once every two minutes, the 10-50 Hz telemetry never."""
         now = self.clock.now() if now is None else now
         floor = self.loss_floor_wall_s * float(getattr(self.clock, "speedup", 1.0))
-        return hb is not None and now - hb <= max(self.heartbeat_timeout_s, floor)
+        return self.silence_s(now) <= max(self.heartbeat_timeout_s, floor)
 
     def silence_s(self, now: float | None = None) -> float:
-        hb = self._tel.heartbeat_t
+        """Seconds since the autopilot was last heard (inf before its first heartbeat)."""
+        t = self._tel
         now = self.clock.now() if now is None else now
-        return float("inf") if hb is None else now - hb
+        if t.heartbeat_t is None:
+            return float("inf")
+        return now - max(t.heartbeat_t, t.heard_t or t.heartbeat_t)
 
     # -- sending ----------------------------------------------------------------------------
     def _send(self, msg) -> None:

@@ -16,6 +16,7 @@ class Telemetry:
     """Latest vehicle state; times are clock seconds of reception (None: never received)."""
 
     heartbeat_t: float | None = None
+    heard_t: float | None = None           # last message of any kind from the autopilot
     autopilot: int | None = None
     vehicle_type: int | None = None
     base_mode: int = 0

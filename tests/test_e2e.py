@@ -154,7 +154,7 @@ def test_a_vehicle_dying_mid_run_stops_everything_safely(mission, plan):
                          progress=False, say=quiet)
     assert not result.ok
     out = result.outcome
-    assert out.failed_agent == "uav2" and "link lost (no heartbeat for" in out.failure
+    assert out.failed_agent == "uav2" and "link lost (nothing heard for" in out.failure
     lines = {line.split(":")[0]: line for line in out.safe_state}
     assert "landed" in lines["uav1"]
     assert "link lost" in lines["uav2"]

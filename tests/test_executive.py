@@ -230,7 +230,7 @@ def test_link_lost_mid_action_fails_naming_the_vehicle():
     a1 = act("uav1", "GW", "B1", 0, 30)
     outcome, log, links = run(make_plan([a1]), silent={"uav1": 5.0})
     assert not outcome.ok
-    assert "uav1/GW/B1: link lost (no heartbeat for" in outcome.failure
+    assert "uav1/GW/B1: link lost (nothing heard for" in outcome.failure
     assert any("link lost" in line for line in outcome.safe_state)
 
 

@@ -49,6 +49,7 @@ class FakeVehicle:
         self.custom_mode = 0
         self.armed = False
         self.beating = True
+        self.streaming = False                  # ATTITUDE at the heartbeat rate
         self.period = 1.0 / heartbeat_hz
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, daemon=True)
@@ -58,10 +59,13 @@ class FakeVehicle:
         next_hb = 0.0
         while not self._stop.is_set():
             now = time.monotonic()
-            if self.beating and now >= next_hb \
+            if (self.beating or self.streaming) and now >= next_hb \
                     and getattr(self.conn, "clients", None):
                 base = 1 | (128 if self.armed else 0)
-                self.conn.mav.heartbeat_send(2, 12, base, self.custom_mode, 4, 3)
+                if self.beating:
+                    self.conn.mav.heartbeat_send(2, 12, base, self.custom_mode, 4, 3)
+                if self.streaming:
+                    self.conn.mav.attitude_send(int(now * 1000) % 2**32, 0, 0, 0, 0, 0, 0)
                 next_hb = now + self.period
             msg = self.conn.recv_match(blocking=True, timeout=0.01)
             if msg is None or msg.get_type() != "COMMAND_LONG":
@@ -75,8 +79,8 @@ class FakeVehicle:
                 self.armed = params[0] > 0.5
             if msg.command == mav.MAV_CMD_DO_SET_MODE and answer == 0:
                 self.custom_mode = modes.px4_custom_mode(int(params[1]), int(params[2]))
-            if answer in (None, "arm-silent"):
-                continue
+            if answer in (None, "arm-silent") or not (self.beating or self.streaming):
+                continue                       # (a silent vehicle answers nothing either)
             self.conn.mav.command_ack_send(msg.command, answer, 0, 0, 255, 190)
 
     def commands(self, command: int) -> list[int]:
@@ -188,6 +192,20 @@ def test_link_loss_after_three_seconds_without_heartbeat(peer):
     v.beating = True
     time.sleep(0.1)
     assert link.alive()
+
+
+def test_telemetry_keeps_the_link_alive_when_heartbeats_go_missing(peer):
+    # a lossy link drops a few heartbeats in a row; the autopilot's other messages still
+    # arrive, so the vehicle is not lost
+    v, link = peer()
+    v.streaming = True
+    time.sleep(0.1)
+    v.beating = False
+    time.sleep(0.45)                         # > 4 s of link time without a heartbeat
+    assert link.alive() and link.silence_s() < 1.0
+    v.streaming = False
+    time.sleep(0.4)
+    assert not link.alive() and link.silence_s() > 3.0
 
 
 def test_connect_names_the_vehicle_when_nothing_answers():
