@@ -233,6 +233,8 @@ class Runner:
         """Out of the team: tell the vehicle `command` (LAND / HOLD / "" for nothing)."""
         self.out, self.out_reason = True, reason
         self.retired_t = self.t
+        if command == "LAND" and self.cfg.type != "uav":
+            command = "HOLD"                  # a rover has no LAND: it stops where it is
         self.current = self.pending = None
         self.deadline = None
         self._program = self._retire(command)
@@ -249,6 +251,8 @@ class Runner:
                 command, tout.command_s, tout.command_retries))
             ok = result.ok
             self.log("retire", f"{command} {'accepted' if ok else 'not confirmed: ' + result.describe()}")
+            if not ok and result.status == "rejected":
+                break                         # refused for good: its own failsafe must act
         if not command:
             self.log("retire", "not commanded (its own failsafe acts)")
         self.streaming = False

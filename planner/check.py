@@ -12,6 +12,8 @@ overlap in time in any zone (the carriers of a joint brick share one hold).  Aga
 live state (planner/state.py) it judges the plan of the rest: no placed brick placed
 again, no brick out of reach (e.g. on a missing support) planned, no agent that is out
 used, no action before its agent's ready time, no pile position used that is already empty.
+Always, from the wall's geometry alone: no brick placed before its supports are in place
+or on a support that is neither on the wall nor planned.
 """
 
 from __future__ import annotations
@@ -55,6 +57,7 @@ def check_plan(mission: Mission, plan: Plan, state=None) -> list[str]:
         restricted = restrict(problem, state, mission)
         problem = restricted.problem
         out.extend(_against_state(plan, state, restricted))
+    out.extend(_supports(plan, state, mission))
     agents = {a.id for a in problem.agents}
     for aid, entry in plan.agents.items():
         if aid not in agents:
@@ -247,6 +250,31 @@ def _after(actions: list[Action], index: dict[str, Action]) -> list[str]:
 
 def _close(p: tuple[float, ...], q: tuple[float, ...]) -> bool:
     return all(abs(a - b) <= POSITION_TOL for a, b in zip(p, q))
+
+
+def _supports(plan: Plan, state, mission: Mission) -> list[str]:
+    """Physics, from the wall's geometry alone: every planned brick rests on bricks that
+    are on the wall already or are placed (their PD ends) before its own PD starts."""
+    from planner.wall import wall_bricks
+
+    placed = set(state.placed) if state is not None else set()
+    pd = {a.brick: a for a in plan.actions() if a.action == "PD"}
+    out = []
+    for b in wall_bricks(mission):
+        mine = pd.get(b.id)
+        if mine is None:
+            continue
+        for s in b.supports:
+            if s in placed:
+                continue
+            under = pd.get(s)
+            if under is None:
+                out.append(f"brick {b.id}: rests on {s}, which is neither on the wall nor "
+                           "planned")
+            elif under.end_s > mine.start_s + TIME_TOL:
+                out.append(f"brick {b.id}: placed from {mine.start_s:.3f} s, before its "
+                           f"support {s} is in place ({under.end_s:.3f} s)")
+    return out
 
 
 def _against_state(plan: Plan, state, restricted) -> list[str]:

@@ -176,6 +176,19 @@ def restrict(problem: Problem, state: MissionState, mission: Mission) -> Restric
                     continue
             kept.append(x)
         final = kept
+    # a brick dropped just above (its only carrier's hands are full) takes what rests on it
+    changed = True
+    while changed:
+        changed = False
+        planned = {b.id for b in final}
+        for b in list(final):
+            missing = [s for s in (b.geometry.supports if b.geometry else ())
+                       if s not in placed and s not in planned]
+            if missing:
+                dropped[b.id] = f"rests on {', '.join(missing)}, which will not be there"
+                final.remove(b)
+                changed = True
+                break
     final.sort(key=lambda x: (x.order, x.id))
     ids = {b.id for b in final}
     order = {b.id: b.order for b in final}

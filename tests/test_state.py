@@ -229,3 +229,29 @@ def test_state_file_keeps_blocked_slots(tmp_path, m1):
     path.write_text(json.dumps(bad))
     from planner.state import check_state
     assert any("B9.9" in p.message for p in check_state(m1, read_state(path)))
+
+
+def test_bricks_over_one_whose_carriers_all_hold_others_go_with_it(m2):
+    # fault campaign paper_mission2 uav_death seed 0: uav2 and ugv1 out, B1.3 blocked, uav1
+    # holds B3.1 and uav3 holds B4.1 - both rest (at last) on B2.1, which no free hand can
+    # place: B2.1 goes, and so does everything above it, carried or not
+    agents = tuple(AgentState(a.id, a.id not in ("uav2", "ugv1"), None, 285.0,
+                              {"uav1": "B3.1", "uav3": "B4.1"}.get(a.id),
+                              "out" if a.id in ("uav2", "ugv1") else "")
+                   for a in m2.agents)
+    st = MissionState(m2.sha256, 285.0, 4, ("B1.1", "B1.2", "B1.4", "B1.5", "B1.6"), (),
+                      agents, {}, {}, {"B1.3": "lost brick B1.3 may lie on it"})
+    r = restrict(derive_problem(m2), st, m2)
+    assert "uav3 holds B4.1" in r.dropped["B2.1"] or "holds" in r.dropped["B2.1"]
+    for b in ("B3.1", "B3.2", "B4.1"):
+        assert r.dropped[b].startswith("rests on"), (b, r.dropped.get(b))
+    assert {b.id for b in r.problem.bricks} == set()
+
+
+def test_checker_refuses_a_brick_on_a_support_that_is_neither_there_nor_planned(m1):
+    st = state(m1, placed=("B1.1", "B1.2", "B1.3", "B1.4"))
+    plan, _ = plan_mission(m1, "gpgp", SolveOptions(), state=st)
+    assert check_plan(m1, plan, st) == []
+    # the same plan judged as if B1.1 were not on the wall: B2.1 would rest on nothing
+    problems = check_plan(m1, plan, state(m1, placed=("B1.2", "B1.3", "B1.4")))
+    assert "brick B2.1: rests on B1.1, which is neither on the wall nor planned" in problems
