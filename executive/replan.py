@@ -19,6 +19,15 @@ from mavlink_iface.telemetry import GRIPPER_HOLDING
 from planner.plan import Plan
 from planner.state import AgentState, MissionState, write_state
 
+# automatic modes that hover where they are (ArduCopter's HOLD is LOITER, a pilot's mode)
+HOVER_FAILSAFE_MODES = {"px4": ("HOLD",), "ardupilot": ("BRAKE",)}
+
+
+def left_hovering(vehicle_type: str, autopilot: str, mode: str | None) -> bool:
+    """A UAV its failsafe left hovering in the air (PX4's offboard loss: HOLD): it is told
+    to land when it goes out; a pilot's mode, RTL or LAND is not fought."""
+    return vehicle_type == "uav" and mode in HOVER_FAILSAFE_MODES.get(autopilot, ())
+
 
 @dataclass
 class Replan:
@@ -214,8 +223,13 @@ class Recoverer:
         # a joint grasp that failed on the partner's end is not this vehicle's repeat
         if not (exc.kind == "grasp_missed" and getattr(r, "grasp_held", False)):
             self.repeats[key] = self.repeats.get(key, 0) + 1
+        # a vehicle that left our control mode for a pilot's or a landing mode is not
+        # fought; one its failsafe left hovering in the air (PX4's offboard loss: HOLD,
+        # ArduCopter BRAKE) is landed, or it would hover there until its battery ends
+        hovering = exc.kind == "mode_lost" and left_hovering(r.cfg.type, r.cfg.autopilot,
+                                                             r.link.tel.mode)
         d = decide(exc.kind, self.policy, len(self.replans), r.link.alive(),
-                   exc.kind == "mode_lost", self.repeats.get(key, 1))
+                   exc.kind == "mode_lost" and not hovering, self.repeats.get(key, 1))
         if d.response == "safe_stop":
             return exc
         self._log(t, r.id, exc.action, "failed", f"[{exc.kind}] {exc.reason}")

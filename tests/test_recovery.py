@@ -78,6 +78,21 @@ def test_every_kind_has_a_default_response():
     assert again.response == "land" and again.agent_out
 
 
+def test_a_failsafe_hover_is_landed_a_pilot_is_not_fought():
+    from executive.replan import left_hovering
+
+    assert left_hovering("uav", "px4", "HOLD")             # PX4 offboard loss: hovers
+    assert left_hovering("uav", "ardupilot", "BRAKE")
+    assert not left_hovering("uav", "ardupilot", "HOLD")   # ArduCopter LOITER: a pilot's
+    for mode in ("POSCTL", "ALTCTL", "RTL", "LAND", "STABILIZE"):
+        assert not left_hovering("uav", "px4", mode)
+    assert not left_hovering("ugv", "px4", "HOLD")
+    d = decide("mode_lost", Recovery(), 0, answers=True, own_failsafe=False)
+    assert d.agent_out and d.command == "LAND"
+    d = decide("mode_lost", Recovery(), 0, answers=True, own_failsafe=True)
+    assert d.agent_out and d.command == ""
+
+
 def test_mission_overrides_a_response(mission):
     policy = replace(mission.recovery, responses=(("link_lost", "safe_stop"),))
     assert decide("link_lost", policy, 0).response == "safe_stop"
