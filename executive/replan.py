@@ -19,14 +19,17 @@ from mavlink_iface.telemetry import GRIPPER_HOLDING
 from planner.plan import Plan
 from planner.state import AgentState, MissionState, write_state
 
-# automatic modes that hover where they are (ArduCopter's HOLD is LOITER, a pilot's mode)
-HOVER_FAILSAFE_MODES = {"px4": ("HOLD",), "ardupilot": ("BRAKE",)}
+# automatic modes a failsafe holds a vehicle in where it is (PX4's offboard loss: HOLD;
+# ArduCopter: BRAKE — its "HOLD" is LOITER, a pilot's mode; ArduRover: HOLD)
+FAILSAFE_HOLD_MODES = {("px4", "uav"): ("HOLD",), ("px4", "ugv"): ("HOLD",),
+                       ("ardupilot", "uav"): ("BRAKE",), ("ardupilot", "ugv"): ("HOLD",)}
 
 
-def left_hovering(vehicle_type: str, autopilot: str, mode: str | None) -> bool:
-    """A UAV its failsafe left hovering in the air (PX4's offboard loss: HOLD): it is told
-    to land when it goes out; a pilot's mode, RTL or LAND is not fought."""
-    return vehicle_type == "uav" and mode in HOVER_FAILSAFE_MODES.get(autopilot, ())
+def failsafe_hold(vehicle_type: str, autopilot: str, mode: str | None) -> bool:
+    """The vehicle's failsafe holds it where it is (a UAV hovering in the air): control is
+    taken back once, and a vehicle that goes out is told to land (a rover: to hold); a
+    pilot's mode, RTL or LAND is not fought."""
+    return mode in FAILSAFE_HOLD_MODES.get((autopilot, vehicle_type), ())
 
 
 @dataclass
@@ -209,7 +212,7 @@ class Recoverer:
     # -- failures -------------------------------------------------------------------------
     def on_failure(self, r, exc, t: float):
         """None when the failure is taken care of; else the failure (-> safe state)."""
-        from executive.recovery import decide
+        from executive.recovery import decide, responses
 
         if r.out:                                    # a retiring vehicle
             from executive.runner import RETIRE_GRACE_S
@@ -224,10 +227,27 @@ class Recoverer:
         if not (exc.kind == "grasp_missed" and getattr(r, "grasp_held", False)):
             self.repeats[key] = self.repeats.get(key, 0) + 1
         # a vehicle that left our control mode for a pilot's or a landing mode is not
-        # fought; one its failsafe left hovering in the air (PX4's offboard loss: HOLD,
-        # ArduCopter BRAKE) is landed, or it would hover there until its battery ends
-        hovering = exc.kind == "mode_lost" and left_hovering(r.cfg.type, r.cfg.autopilot,
+        # fought; one its failsafe holds where it is (PX4's offboard loss: HOLD) is taken
+        # back, and landed if it goes out — or it would hover until its battery ends
+        hovering = exc.kind == "mode_lost" and failsafe_hold(r.cfg.type, r.cfg.autopilot,
                                                              r.link.tel.mode)
+        if hovering and r.link.alive() and self.repeats.get(key, 1) < 2 \
+                and dict(responses(self.policy)).get("mode_lost") == "replan" \
+                and len(self.replans) < self.policy.max_replans:
+            # its failsafe only holds it (our stream stalled, or the link dropped out): take
+            # control back and keep it in the team; a second time on this action, it is out
+            self._log(t, r.id, exc.action, "failed", f"[{exc.kind}] {exc.reason}")
+            self._log(t, r.id, exc.action, "recovery", "mode_lost: the failsafe holds it, "
+                      "taking control back, re-planning from the live state")
+            self.recovered.append(f"{exc} [{exc.kind}] -> regain")
+            r._program = r.regain()
+            next(r._program)                       # (marks it regaining before the drain)
+            self.reasons.append(f"{r.id} {exc.kind}")
+            if self.phase == "planning":
+                self.dirty = True
+            self.phase = "planning" if self.phase == "planning" else "drain"
+            self._drain()
+            return None
         d = decide(exc.kind, self.policy, len(self.replans), r.link.alive(),
                    exc.kind == "mode_lost" and not hovering, self.repeats.get(key, 1))
         if d.response == "safe_stop":

@@ -88,6 +88,7 @@ class Runner:
         self.hovering = False
         self.hold_after = False
         self._prepared = False
+        self.regaining = False        # taking control back from a failsafe hold
 
     # -- clock and log --------------------------------------------------------------------
     @property
@@ -199,6 +200,8 @@ class Runner:
     # -- re-planning ----------------------------------------------------------------------
     def hold_now(self) -> None:
         """Drop whatever the runner was doing and hover (hold) where it is."""
+        if self.regaining:
+            return                            # it hovers once it has control back
         if self.current is not None:
             self.log("aborted", "for a re-plan")
         self.current = self.pending = None
@@ -216,6 +219,29 @@ class Runner:
         self.log("hover", "waiting for a new plan")
         while True:
             yield from self.idle()
+
+    def regain(self) -> Iterator:
+        """Take control back from a failsafe that left the vehicle hovering (PX4's HOLD
+        after an offboard loss: a stalled stream or a link outage), then hover for the
+        re-plan.  If the vehicle refuses, that is a mode_lost again (and it goes out)."""
+        self.regaining = True
+        if self.current is not None:
+            self.log("aborted", "for a re-plan")
+        self.current = self.pending = None
+        self.deadline = None
+        self.take_control(None)
+        getattr(self, "hover_here", self.stop_motion)()     # from where it holds, no jump
+        self.streaming = True
+        control = modes.control_mode(self.cfg.autopilot)
+        tout = self.cfg.timeouts
+        result = yield from self.poll_command(self.link.mode_tracker(control, tout.command_s,
+                                                                     tout.command_retries))
+        self.regaining = False
+        if not result.ok:
+            raise self.fail(f"could not take control back ({result.describe()})", "mode_lost")
+        self.take_control(control)
+        self.log("regained", f"{control} again after the vehicle's failsafe hold")
+        yield from self.hover()
 
     def stop_motion(self) -> None:
         """Come to rest where the vehicle is (runners override)."""

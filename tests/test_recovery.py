@@ -78,19 +78,40 @@ def test_every_kind_has_a_default_response():
     assert again.response == "land" and again.agent_out
 
 
-def test_a_failsafe_hover_is_landed_a_pilot_is_not_fought():
-    from executive.replan import left_hovering
+def test_a_failsafe_hold_is_taken_back_a_pilot_is_not_fought():
+    from executive.replan import failsafe_hold
 
-    assert left_hovering("uav", "px4", "HOLD")             # PX4 offboard loss: hovers
-    assert left_hovering("uav", "ardupilot", "BRAKE")
-    assert not left_hovering("uav", "ardupilot", "HOLD")   # ArduCopter LOITER: a pilot's
-    for mode in ("POSCTL", "ALTCTL", "RTL", "LAND", "STABILIZE"):
-        assert not left_hovering("uav", "px4", mode)
-    assert not left_hovering("ugv", "px4", "HOLD")
+    assert failsafe_hold("uav", "px4", "HOLD")             # PX4 offboard loss: hovers
+    assert failsafe_hold("ugv", "px4", "HOLD")
+    assert failsafe_hold("uav", "ardupilot", "BRAKE")
+    assert failsafe_hold("ugv", "ardupilot", "HOLD")
+    assert not failsafe_hold("uav", "ardupilot", "HOLD")   # ArduCopter LOITER: a pilot's
+    for mode in ("POSCTL", "ALTCTL", "RTL", "LAND", "STABILIZE", "MANUAL"):
+        assert not failsafe_hold("uav", "px4", mode)
     d = decide("mode_lost", Recovery(), 0, answers=True, own_failsafe=False)
     assert d.agent_out and d.command == "LAND"
     d = decide("mode_lost", Recovery(), 0, answers=True, own_failsafe=True)
     assert d.agent_out and d.command == ""
+
+
+def test_after_an_outage_the_failsafe_hold_is_taken_back_and_the_wall_built(mission, plan,
+                                                                            tmp_path):
+    # a 20 s outage (2 s of wall time at 10x) outlasts PX4's offboard-loss timeout (1 s):
+    # every vehicle streaming setpoints drops to HOLD. Heartbeat limit 60 s, so no link is
+    # lost: control is taken back, the rest re-planned, the wall built.
+    configs = {a.id: replace(a, timeouts=replace(a.timeouts, heartbeat_s=60.0))
+               for a in mission.agents}
+    result = fly_in_mock(mission, plan, tmp_path, SPEEDUP, "px4", progress=False, say=quiet,
+                         configs=configs, faults=Faults(outages=[(60.0, 80.0)]),
+                         replan="gpgp")
+    failed = [e for e in events(result, "failed") if "left OFFBOARD (now HOLD)" in e["detail"]]
+    assert failed, "the outage did not trip the offboard loss"
+    regained = {e["agent"] for e in events(result, "regained")}
+    assert regained >= {e["agent"] for e in failed}
+    assert not result.outcome.out
+    complete, right = wall_verdict(result.summary)
+    assert complete and right and result.ok, result.summary.wall
+    no_vehicle_airborne(result)
 
 
 def test_mission_overrides_a_response(mission):
