@@ -308,6 +308,26 @@ class Runner:
             while not board.ready(action.after):
                 yield from self.idle()
 
+    def wait_for_supports(self, a: Action) -> Iterator:
+        """Before a GW claims the space at the wall: wait (out of others' way) until the
+        bricks its brick rests on are placed — holding the space while a support is still
+        on its way would keep that support's carrier out (a deadlock seen in the fault
+        campaign: a UAV holding B3.2 at the wall, the UGV with B2.1 waiting for space)."""
+        pd = next((x for x in self.actions if x.brick == a.brick and x.action == "PD"), None)
+        if pd is None:
+            return
+        board = self.ctx.board
+        supports = [d for d in pd.after if d.count("/") == 2 and d.split("/")[2] != a.brick]
+        if board.ready(supports):
+            return
+        self.log("wait", "for the supports " + ", ".join(board.waiting_for(supports)))
+        since, deadline = self.now, self.deadline
+        self.deadline = None                   # a dependency, not this action overrunning
+        while not board.ready(supports):       # (a support that fails is re-planned)
+            yield from self.idle()
+        if deadline is not None:
+            self.deadline = deadline + self.now - since
+
     @property
     def brick(self) -> str | None:
         """The brick of the current (or awaited) action."""

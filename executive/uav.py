@@ -292,6 +292,7 @@ class UavRunner(Runner):
     def go_to_wall(self, a: Action) -> Iterator:
         alt = self.cruise(a)
         yield from self.climb_to(alt, "climb")
+        yield from self.wait_for_supports(a)
         above = self.body_point((a.target[0], a.target[1], 0.0), math.radians(a.yaw_deg))
         yield from self.claim(above[:2])
         yield from self.fly((above[0], above[1], alt), "transit")

@@ -52,6 +52,8 @@ class UgvRunner(Runner):
         if a.action in ("GP", "GW"):
             board = self.ctx.board
             xy = (a.target[0], a.target[1])
+            if a.action == "GW":
+                yield from self.wait_for_supports(a)
             if not board.claim(self.id, xy, a.brick):
                 self.log("wait", f"for space at ({xy[0]:.1f}, {xy[1]:.1f})")
                 while not board.claim(self.id, xy, a.brick):

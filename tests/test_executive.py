@@ -429,3 +429,31 @@ def test_an_unexpected_error_still_ends_in_the_safe_state():
     outcome = Executive(plan, configs, links, clock, ExecLog(), runner_factory=factory).run()
     assert not outcome.ok and "internal error: ZeroDivisionError" in outcome.failure
     assert links["uav1"].modes[:1] == ["HOLD"]
+
+
+def test_a_gw_does_not_take_the_wall_before_its_supports_are_placed(monkeypatch):
+    # B2 rests on B1 (its PD waits for B1's PD). The GW of B2 may fly only once B1 is on
+    # the wall: holding the space there earlier kept B1's carrier out (a deadlock of the
+    # fault campaign). The UGV's B1 is slow (PD ends at 40 s instead of 20 s).
+    def perform(self, action):
+        if action.action == "GW":
+            yield from self.wait_for_supports(action)
+        yield from self.wait(self.durations.get(action.id, action.end_s - action.start_s))
+
+    monkeypatch.setattr(TimedRunner, "perform", perform)
+    b1 = [act("ugv1", k, "B1", 5 * i, 5 * i + 5) for i, k in enumerate(("GP", "PU", "GW", "PD"))]
+    for i in range(1, 4):
+        b1[i] = replace(b1[i], after=(b1[i - 1].id,))
+    gp2 = act("uav1", "GP", "B2", 0, 5)
+    pu2 = act("uav1", "PU", "B2", 5, 10, after=(gp2.id,))
+    gw2 = act("uav1", "GW", "B2", 10, 15, after=(pu2.id,))
+    pd2 = act("uav1", "PD", "B2", 20, 25, after=(gw2.id, b1[3].id))
+    outcome, log, _ = run(make_plan(b1 + [gp2, pu2, gw2, pd2]),
+                          durations={b1[3].id: 25.0})
+    assert outcome.ok, outcome.failure
+    waits = [r for r in log.records if r.event == "wait" and r.action == gw2.id]
+    assert waits and "for the supports ugv1/PD/B1" in waits[0].detail
+    done = {r.action: r.t for r in log.records if r.event == "done"}
+    start = {r.action: r.t for r in log.records if r.event == "start"}
+    assert done[gw2.id] >= done[b1[3].id] + 5.0 - 0.1     # flew only after B1 was placed
+    assert start[pd2.id] >= done[gw2.id]
