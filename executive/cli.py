@@ -60,6 +60,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="fault settings for the mock (the same YAML as `mortar sitl --faults`)")
     d.add_argument("--no-replan", action="store_true",
                    help="no recovery: the first failure ends in the safe state (as before)")
+    d.add_argument("--distributed", action="store_true",
+                   help="one `mortar agent` process per robot (Zenoh on loopback), each "
+                        "planning with its peers and flying its own schedule (docs/distributed.md)")
     d.set_defaults(handler=cmd_demo)
 
 
@@ -216,6 +219,9 @@ def cmd_demo(args: argparse.Namespace) -> int:
     except ValueError as exc:
         print(f"error: realism: {exc}", file=sys.stderr)
         return 2
+    if args.distributed:
+        from executive.distributed_demo import cmd_demo_distributed
+        return cmd_demo_distributed(args, realism, _say)
     return run_demo(args.mission, Path(args.output), speedup=args.speedup,
                     flavour=args.flavour, solver=args.solver, progress=not args.quiet,
                     say=_say, view=args.view, view_linger=args.view_linger, realism=realism,

@@ -72,6 +72,7 @@ class Executive:
         self.ticks = TickLateness(float(getattr(clock, "speedup", 1.0)))
         self.ctx.recovery = recovery
         self.recover = None
+        self.on_loop: Callable | None = None   # called every loop (a replicated Board's poll)
         if replanner is not None and recovery is not None:
             from executive.replan import Recoverer
             self.recover = Recoverer(self, replanner, recovery)
@@ -95,6 +96,8 @@ class Executive:
         failure: ActionFailed | None = None
         try:
             while True:
+                if self.on_loop is not None:
+                    self.on_loop(self)
                 now = clock.now()
                 for r in self.runners:
                     if r.done or r.next_tick > now:

@@ -2,8 +2,10 @@
 
 `mortar agent MISSION --agent configs/agents/uav1.yaml --plan-only -o DIR` opens a Zenoh
 session, declares the agent's liveliness token, plans with its peers (the GPGP agent of
-planner/gpgp/network.py) and writes DIR/<agent>.json.  Flying the plan from the same
-process (the robot's runner) is the next step of the distributed version and not here yet.
+planner/gpgp/network.py) and writes DIR/<agent>.json.  Without --plan-only it then flies
+its own schedule from the same process (executive/distributed_run.py): its own MAVLink
+link, preflight, a start barrier with its peers, its runner around a Board replicated over
+Zenoh, and a safe stop when a peer fails or vanishes.
 `mortar plan-assemble MISSION DIR -o PLAN` joins the per-agent schedules into the plan
 file `mortar check` judges.  See docs/distributed.md.
 """
@@ -37,11 +39,25 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="Zenoh endpoint of a peer (repeatable)")
     p.add_argument("--scouting", action="store_true",
                    help="find peers by multicast scouting (default config only)")
+    p.add_argument("--lease-ms", type=int, default=None, metavar="MS",
+                   help="Zenoh transport lease (default config only; default 1000): a peer "
+                        "silent this long is gone; a loaded machine that stalls a process "
+                        "longer than this sees peers vanish")
     p.add_argument("--mission-id", metavar="ID",
                    help="keeps two teams on one network apart (default: the mission name)")
     p.add_argument("--plan-only", action="store_true",
                    help="plan and write this agent's schedule, then exit")
-    p.add_argument("-o", "--output", metavar="DIR", help="directory for <agent>.json")
+    p.add_argument("-o", "--output", metavar="DIR",
+                   help="directory for <agent>.json (and, when flying, <agent>/execution.jsonl "
+                        "and <agent>/result.json; default when flying: mortar-agent/)")
+    p.add_argument("--url", metavar="URL",
+                   help="this robot's MAVLink connection, instead of the agent config's")
+    p.add_argument("--flavour", choices=("px4", "ardupilot"), default=None,
+                   help="autopilot flavour, instead of the agent config's")
+    p.add_argument("--clock-rate", type=float, default=1.0, metavar="R",
+                   help="mission clock = Unix time x R; 1 in the field (robots' clocks "
+                        "synchronised), a SITL's speed-up against a sped-up simulator")
+    p.add_argument("--quiet", action="store_true", help="no progress lines while flying")
     p.add_argument("--variant", default="mortar", choices=("mortar", "paper"))
     p.add_argument("--criteria", metavar="A,B,G", help="alpha,beta,gamma (sum 1)")
     p.add_argument("--delta", type=float, help="delta in [0.5, 1)")
@@ -78,13 +94,14 @@ def cmd_agent(args: argparse.Namespace) -> int:
     from planner.cli import parse_criteria, parse_params
     from planner.mission import load_mission
 
-    if not args.plan_only:
-        print("error: mortar agent: only --plan-only is available so far (flying the plan "
-              "from the agent's process is not built yet)", file=sys.stderr)
-        return 2
     problems = _positive(args)
-    if not args.output:
+    if not args.output and args.plan_only:
         problems.append(Problem("-o", "--plan-only needs an output directory"))
+    if args.lease_ms is not None and args.lease_ms <= 0:
+        problems.append(Problem("--lease-ms", f"must be positive, got {args.lease_ms}"))
+    if not args.clock_rate > 0:
+        problems.append(Problem("--clock-rate", f"must be positive, got {args.clock_rate:g}"))
+    args.output = args.output or "mortar-agent"
     if args.zenoh and not Path(args.zenoh).is_file():
         problems.append(Problem("", "Zenoh config file not found", args.zenoh))
     mission = load_mission(args.mission)
@@ -93,6 +110,11 @@ def cmd_agent(args: argparse.Namespace) -> int:
     if config is not None and config.id not in team:
         problems.append(Problem("id", f"agent {config.id} is not in the team of "
                                       f"{mission.name} ({', '.join(team)})", args.agent))
+    if config is not None and (args.url or args.flavour):
+        from dataclasses import replace
+        config = replace(config, url=args.url or config.url,
+                         autopilot=args.flavour or config.autopilot)
+    args.config = config
     mission_id = args.mission_id or mission.name
     from transport.zenoh_transport import check_name
     try:
@@ -109,7 +131,6 @@ def cmd_agent(args: argparse.Namespace) -> int:
 
 
 def _run_agent(args, mission, agent_id: str, mission_id: str, params_in: dict) -> int:
-    from planner.gpgp.assemble import AgentSchedule, write_schedule
     from planner.gpgp.network import NetParams, NetworkPlanningError, plan_agent, slot
     from planner.gpgp.params import GpgpParams
     from planner.problem import derive_problem
@@ -129,7 +150,8 @@ def _run_agent(args, mission, agent_id: str, mission_id: str, params_in: dict) -
     listen, connect = tuple(args.listen), tuple(args.connect)
     if not (args.zenoh or listen or connect or args.scouting):
         listen, connect = loopback_endpoints(team, agent_id)
-    settings = ZenohSettings(args.zenoh, listen, connect, args.scouting)
+    settings = ZenohSettings(args.zenoh, listen, connect, args.scouting,
+                             **({"lease_ms": args.lease_ms} if args.lease_ms else {}))
     try:
         lease = lease_ms(zenoh_config(settings))
         session = open_session(settings)
@@ -148,6 +170,13 @@ def _run_agent(args, mission, agent_id: str, mission_id: str, params_in: dict) -
         net = NetParams(join_s=args.join_s, retry_s=args.retry_s, timeout_s=args.timeout_s)
         out = plan_agent(problem, agent_id, transport, liveness, params, args.variant,
                          args.seed, net)
+        transport.close()
+        transport = None
+        code = _report_plan(args, mission, agent_id, mission_id, params, lease, team, out)
+        if code or args.plan_only:
+            return code
+        return _fly(args, mission, problem, agent_id, mission_id, session, liveness, out,
+                    params)
     except (NetworkPlanningError, TransportError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1
@@ -156,6 +185,35 @@ def _run_agent(args, mission, agent_id: str, mission_id: str, params_in: dict) -
             if part is not None:
                 part.close()
         session.close()
+
+
+def _fly(args, mission, problem, agent_id, mission_id, session, liveness, out, params) -> int:
+    from executive.distributed_run import fly_agent, team_plan
+    from planner.check import check_plan
+    from planner.gpgp.params import GpgpParams
+
+    params_set = {k: v for k, v in params.as_dict().items() if v != getattr(GpgpParams(), k)}
+    plan = team_plan(mission, problem, out, {"name": "gpgp", "variant": args.variant,
+                                             "seed": args.seed, "params": params_set})
+    violations = check_plan(mission, plan)
+    if violations:
+        print(f"error: {agent_id}: the team plan violates the model: {violations[0]}",
+              file=sys.stderr)
+        return 1
+    configs = {a.id: a for a in mission.agents}
+    configs[agent_id] = args.config
+
+    def say(text: str) -> None:
+        print(text, flush=True)
+    return fly_agent(mission, plan, agent_id, configs, session, liveness, mission_id,
+                     out.session, out.sessions, args.clock_rate, Path(args.output), say,
+                     args.join_s, not args.quiet)
+
+
+def _report_plan(args, mission, agent_id, mission_id, params, lease, team, out) -> int:
+    from planner.gpgp.assemble import AgentSchedule, write_schedule
+    from planner.gpgp.params import GpgpParams
+
     for why in out.refused:
         print(f"warning: {agent_id}: refused {why}", file=sys.stderr)
     params_set = {k: v for k, v in params.as_dict().items() if v != getattr(GpgpParams(), k)}

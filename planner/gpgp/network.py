@@ -79,6 +79,8 @@ class AgentOutcome:
     join_s: float
     cpu_s: float
     refused: list[str] = field(default_factory=list)
+    finals: dict[str, tuple[ScheduledTask, ...]] = field(default_factory=dict)  # every agent's
+    sessions: dict[str, str] = field(default_factory=dict)   # agent -> session admitted
 
 
 def _cpu() -> float:
@@ -105,6 +107,7 @@ def plan_agent(problem: Problem, agent_id: str, transport, liveness, params: Gpg
     agent = PlanningAgent(subjective_view(problem, agent_id), transport, params, variant, seed)
     finished: set[str] = set()
     have_final: set[str] = set()
+    finals: dict[str, tuple[ScheduledTask, ...]] = {}
 
     def handle(message: Any) -> None:
         if isinstance(message, Finished):
@@ -112,6 +115,8 @@ def plan_agent(problem: Problem, agent_id: str, transport, liveness, params: Gpg
             return
         if isinstance(message, Schedules):
             have_final.add(message.sender)
+            if message.stage == "final":
+                finals[message.sender] = tuple(message.tasks)
         agent.handle(message)
 
     transport.register(agent_id, handle)
@@ -147,7 +152,8 @@ def plan_agent(problem: Problem, agent_id: str, transport, liveness, params: Gpg
         info["priority_order"] = [problem.bricks[k].id for k in agent.order]
     return AgentOutcome(agent_id, transport.session_id, agent.final or (), info,
                         dict(transport.stats), started_unix, finished_unix, t1 - t0, join_s,
-                        _cpu() - cpu0, list(transport.refused))
+                        _cpu() - cpu0, list(transport.refused),
+                        {**finals, agent_id: tuple(agent.final or ())}, dict(sessions))
 
 
 def _join(me: str, team: tuple[str, ...], liveness, timeout: float) -> dict[str, str]:

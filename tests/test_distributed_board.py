@@ -1,0 +1,177 @@
+"""The replicated Board under message delay and loss (a test-only transport that delays,
+drops and reorders): airspace claims are never held by two agents at once, every event
+reaches every peer in the end, and a rendezvous gets the same start everywhere."""
+
+from __future__ import annotations
+
+import random
+
+import pytest
+
+from executive.distributed_airspace import Claim, blockers, claim_table
+from executive.distributed_board import BoardEvent, NetBoard
+from transport.base import Transport
+from transport.registry import MESSAGES
+
+
+class Hub:
+    """Test-only network: every message goes through the wire codec and arrives after a
+    random delay (so out of order), or never (loss); time is the test's."""
+
+    def __init__(self, seed: int, loss: float, max_delay: float):
+        self.rng = random.Random(seed)
+        self.loss, self.max_delay = loss, max_delay
+        self.now = 0.0
+        self.inbox: dict[str, list[tuple[float, bytes]]] = {}
+        self.sent = self.dropped = 0
+
+    def endpoint(self, agent: str, team: tuple[str, ...]) -> "HubTransport":
+        self.inbox[agent] = []
+        return HubTransport(self, agent, team)
+
+    def put(self, sender: str, to: tuple[str, ...], message) -> None:
+        from transport.base import Envelope
+        data = MESSAGES.dumps(Envelope(sender, "s", 0, to, False, message))
+        for a in to:
+            self.sent += 1
+            if self.rng.random() < self.loss:
+                self.dropped += 1
+                continue
+            self.inbox[a].append((self.now + self.rng.uniform(0, self.max_delay), data))
+
+
+class HubTransport(Transport):
+    def __init__(self, hub: Hub, agent: str, team):
+        self.hub, self.id, self.team = hub, agent, tuple(team)
+        self.handler = None
+
+    def register(self, agent_id, handler):
+        self.handler = handler
+
+    def send(self, message, to):
+        self.hub.put(self.id, (to,), message)
+
+    def broadcast(self, message):
+        self.hub.put(self.id, tuple(a for a in self.team if a != self.id), message)
+
+    def peers(self):
+        return self.team
+
+    def poll(self, timeout=0.0):
+        box = self.hub.inbox[self.id]
+        due = [m for m in box if m[0] <= self.hub.now]
+        box[:] = [m for m in box if m[0] > self.hub.now]
+        for _, data in due:
+            self.handler(MESSAGES.loads(data).message)
+        return len(due)
+
+
+TEAM = ("a", "b", "c")
+
+
+def claims_in_a_row(n: int, rng: random.Random) -> list[Claim]:
+    """n claims over columns 1 m apart (radius 2 m: neighbours overlap), random owners."""
+    rows = []
+    for k in range(n):
+        agent = TEAM[k % 3]
+        rows.append(Claim(k, agent, f"{agent}/GP/x{k}", f"x{k}",
+                          (float(rng.randrange(4)), 0.0), float(k)))
+    return rows
+
+
+@pytest.mark.parametrize("seed,loss,delay", [(1, 0.0, 0.5), (2, 0.3, 0.5), (3, 0.5, 2.0),
+                                             (4, 0.2, 5.0)])
+def test_claims_are_never_held_twice_under_delay_and_loss(seed, loss, delay):
+    rng = random.Random(seed)
+    hub = Hub(seed, loss, delay)
+    claims = claims_in_a_row(18, rng)
+    block = blockers(claims, 2.0)
+    assert any(block.values())                # the scenario has real conflicts
+    boards = {a: NetBoard(a, TEAM, hub.endpoint(a, TEAM), claims, wall=lambda: hub.now)
+              for a in TEAM}
+    todo = {a: [c for c in claims if c.agent == a] for a in TEAM}
+    hold_until: dict[str, float] = {}
+    overlaps_seen = 0
+    for _step in range(20000):
+        hub.now += 0.05
+        for a, board in boards.items():
+            board.poll()
+            if a in hold_until:
+                if hub.now >= hold_until[a]:
+                    board.free(a)
+                    del hold_until[a]
+                    todo[a].pop(0)
+            elif todo[a]:
+                c = todo[a][0]
+                if board.claim(a, c.xy, c.brick):
+                    hold_until[a] = hub.now + rng.uniform(0.1, 1.5)
+        held = [(k, a) for a, b in boards.items() for k in b.holding()]
+        for k, a in held:
+            for j, b in held:
+                if j < k:
+                    overlaps_seen += j in block[k]
+        if not any(todo.values()) and all(
+                len(b.released) == len(claims) for b in boards.values()):
+            break
+    assert overlaps_seen == 0
+    assert not any(todo.values()), "every claim was granted in the end (no deadlock)"
+    assert all(b.released == set(range(len(claims))) for b in boards.values())
+    if loss:
+        assert hub.dropped > 0 and sum(b.stats["resent"] for b in boards.values()) > 0
+
+
+def test_a_rendezvous_starts_at_the_same_time_everywhere():
+    hub = Hub(7, 0.3, 1.0)
+    boards = {a: NetBoard(a, TEAM, hub.endpoint(a, TEAM), [], lead_s=0.5, wall=lambda: hub.now)
+              for a in TEAM}
+    ra = boards["a"].meet("B1/GP/transit", "a", ("b",), 10.0, 4.0)
+    hub.now = 3.0
+    rb = boards["b"].meet("B1/GP/transit", "b", ("a",), 12.5, 5.0)
+    for _ in range(400):
+        hub.now += 0.05
+        for b in boards.values():
+            b.poll()
+    assert ra.complete and rb.complete
+    assert ra.start_t == rb.start_t == 12.5 + 0.5       # the latest arrival + the lead
+    assert ra.duration == rb.duration == 5.0
+    assert "B1/GP/transit" in boards["c"].meetings       # a bystander folds it in too
+
+
+def test_events_are_applied_once_and_in_order_per_sender():
+    hub = Hub(9, 0.4, 3.0)
+    boards = {a: NetBoard(a, TEAM, hub.endpoint(a, TEAM), [], wall=lambda: hub.now)
+              for a in TEAM}
+    for k in range(30):
+        boards["a"].start(f"a/GP/x{k}", float(k))
+        boards["a"].finish(f"a/GP/x{k}", k + 0.5)
+    boards["b"].fail("b/PU/y", "grasp not confirmed")
+    for _ in range(2000):
+        hub.now += 0.05
+        for b in boards.values():
+            b.poll()
+    for name in ("b", "c"):
+        assert boards[name].finished == boards["a"].finished
+        assert boards[name].have["a"] == 60
+        assert boards[name].stats["applied"] == 60 + (name == "c")
+    assert boards["a"].failures == [("b", "b/PU/y", "grasp not confirmed")]
+
+
+def test_board_events_survive_the_wire():
+    ev = BoardEvent("uav1", 3, "grant", "B1.1", 0.0, "", (), 0.0, 4, (1.5, -2.0))
+    assert BoardEvent.from_dict(ev.to_dict()) == ev
+
+
+def test_the_claim_order_comes_from_the_plan(tmp_path):
+    from planner.mission import load_mission
+    from planner.solvers import SolveOptions, plan_mission
+
+    from conftest import MISSIONS
+    mission = load_mission(MISSIONS / "paper_mission1.yaml")
+    plan, _ = plan_mission(mission, "gpgp", SolveOptions())
+    configs = {a.id: a for a in mission.agents}
+    table = claim_table(plan, configs)
+    n = sum(1 for e in plan.agents.values() for a in e["actions"] if a.action in ("GP", "GW"))
+    assert len(table) == n and [c.index for c in table] == list(range(n))
+    assert [c.start_s for c in table] == sorted(c.start_s for c in table)
+    # the same table in another process (another dict order of the configs)
+    assert claim_table(plan, dict(reversed(list(configs.items())))) == table
