@@ -23,6 +23,7 @@ positions).
 
 from __future__ import annotations
 
+import json
 import time
 from dataclasses import dataclass, field
 from typing import Any
@@ -49,11 +50,12 @@ class BoardEvent:
     duration: float = 0.0
     index: int = -1                         # claim index (request, grant, release)
     xy: tuple[float, float] | None = None
+    version: int = 1                        # plan version (claims, halt, idle)
 
     def to_dict(self) -> dict[str, Any]:
         d = {"type": "BoardEvent", "sender": self.sender, "n": self.n, "kind": self.kind}
         for name, default in (("key", ""), ("t", 0.0), ("detail", ""), ("duration", 0.0),
-                              ("index", -1)):
+                              ("index", -1), ("version", 1)):
             value = getattr(self, name)
             if value != default:
                 d[name] = value
@@ -70,7 +72,8 @@ class BoardEvent:
                           float(d.get("t", 0.0)), str(d.get("detail", "")),
                           tuple(str(m) for m in d.get("members", ())),
                           float(d.get("duration", 0.0)), int(d.get("index", -1)),
-                          None if xy is None else (float(xy[0]), float(xy[1])))
+                          None if xy is None else (float(xy[0]), float(xy[1])),
+                          int(d.get("version", 1)))
 
 
 @dataclass(frozen=True)
@@ -116,9 +119,10 @@ class NetBoard(Board):
         self.transport = transport
         self.lead_s = lead_s
         self.wall = wall
+        self.version = 1                              # the plan version flown
         self.claim_list = list(claims)
         self.blocking = blockers(self.claim_list, self.claim_radius_m)
-        self.released: set[int] = set()
+        self._released: dict[int, set[int]] = {}      # plan version -> claims released
         self.held: set[int] = set()                   # my claims granted, not released
         self._requested: set[int] = set()
         self.mine: list[BoardEvent] = []
@@ -133,6 +137,10 @@ class NetBoard(Board):
         self.refusals: dict[str, str] = {}
         self.byes: dict[str, str] = {}
         self.failures: list[tuple[str, str, str]] = []  # (agent, action, reason) of peers
+        self.halts: dict[int, dict[str, dict]] = {}     # version -> agent -> its halt
+        self.idle: dict[int, set[str]] = {}             # version -> agents done with it
+        self.events_of: dict[str, list[BoardEvent]] = {p: [] for p in self.peers_}
+        self.cut: set[str] = set()                      # peers whose events are no longer taken
         self.stats = {"events": 0, "applied": 0, "duplicates": 0, "resent": 0, "beats": 0}
         transport.register(me, self._receive)
 
@@ -151,6 +159,40 @@ class NetBoard(Board):
     def refuse(self, reason: str) -> None:
         self.refusals[self.me] = reason
         self._emit("refused", detail=reason)
+
+    @property
+    def released(self) -> set[int]:
+        """The claims of the current plan version released so far."""
+        return self._released.setdefault(self.version, set())
+
+    def halt(self, t: float, data: dict) -> None:
+        """I stopped for a re-plan: my view (position, carried brick, relayed events)."""
+        ev = self._emit("halt", t=t, detail=json.dumps(data, separators=(",", ":")),
+                        version=self.version)
+        self.halts.setdefault(self.version, {})[self.me] = json.loads(ev.detail)
+
+    def say_idle(self) -> None:
+        self.idle.setdefault(self.version, set()).add(self.me)
+        self._emit("idle", version=self.version)
+
+    def relay_of(self, agent: str) -> list[dict]:
+        """The events of `agent` I hold (for survivors to agree on what a lost one did)."""
+        return [e.to_dict() for e in self.events_of.get(agent, [])]
+
+    def absorb(self, events: list[dict]) -> None:
+        """Take relayed events (de-duplicated and ordered like any other)."""
+        for d in events:
+            self._event(BoardEvent.from_dict(d), relayed=True)
+
+    def new_version(self, version: int, claims: list[Claim]) -> None:
+        """Fly plan `version` from now: its claims; rendezvous keys carry the version."""
+        self.version = version
+        self.claim_list = list(claims)
+        self.blocking = blockers(self.claim_list, self.claim_radius_m)
+        self.held = set()
+        self._requested = set()
+        self.claims.clear()
+        self.requests.clear()
 
     def bye(self, detail: str) -> None:
         self.byes[self.me] = detail
@@ -171,6 +213,7 @@ class NetBoard(Board):
 
     def meet(self, key: str, agent: str, members: tuple[str, ...], now: float,
              duration: float = 0.0) -> Rendezvous:
+        key = f"v{self.version}:{key}"          # a re-plan starts every rendezvous afresh
         r = self.meetings.get(key)
         first = r is None or agent not in r.arrived
         r = self._arrive(key, agent, tuple(members), now, duration)
@@ -216,12 +259,12 @@ class NetBoard(Board):
             self.held.add(c.index)
             self.requests.pop(agent, None)
             self.claims[agent] = (xy, brick)
-            self._emit("grant", index=c.index, xy=xy, key=brick)
+            self._emit("grant", index=c.index, xy=xy, key=brick, version=self.version)
             return True
         self.requests[agent] = (xy, brick)
         if c.index not in self._requested:
             self._requested.add(c.index)
-            self._emit("request", index=c.index, xy=xy, key=brick)
+            self._emit("request", index=c.index, xy=xy, key=brick, version=self.version)
         return False
 
     def free(self, agent: str) -> None:
@@ -232,7 +275,7 @@ class NetBoard(Board):
         for k in sorted(self.held):
             self.held.discard(k)
             self.released.add(k)
-            self._emit("release", index=k)
+            self._emit("release", index=k, version=self.version)
 
     def holding(self) -> set[int]:
         return set(self.held)
@@ -274,9 +317,11 @@ class NetBoard(Board):
                 self.stats["resent"] += 1
                 self.transport.send(ev, p)
 
-    def _event(self, ev: BoardEvent) -> None:
+    def _event(self, ev: BoardEvent, relayed: bool = False) -> None:
         p = ev.sender
-        if p not in self.have:
+        if p not in self.have or p in self.cut:
+            return
+        if relayed and p not in self.events_of:
             return
         if ev.n <= self.have[p] or ev.n in self._buffer[p]:
             self.stats["duplicates"] += 1
@@ -285,6 +330,7 @@ class NetBoard(Board):
         while self.have[p] + 1 in self._buffer[p]:
             nxt = self._buffer[p].pop(self.have[p] + 1)
             self.have[p] += 1
+            self.events_of[p].append(nxt)
             self._apply(nxt)
 
     def _apply(self, ev: BoardEvent) -> None:
@@ -300,15 +346,23 @@ class NetBoard(Board):
             self.failures.append((p, ev.key, ev.detail))
         elif k == "meet":
             self._arrive(ev.key, p, ev.members, ev.t, ev.duration)
-        elif k == "request":
+        elif k == "request" and ev.version == self.version:
             self.requests[p] = (ev.xy, ev.key)
-        elif k == "grant":
+        elif k == "grant" and ev.version == self.version:
             self.requests.pop(p, None)
             self.claims[p] = (ev.xy, ev.key)
         elif k == "release":
-            self.released.add(ev.index)
-            self.claims.pop(p, None)
-            self.requests.pop(p, None)
+            self._released.setdefault(ev.version, set()).add(ev.index)
+            if ev.version == self.version:
+                self.claims.pop(p, None)
+                self.requests.pop(p, None)
+        elif k == "halt":
+            data = json.loads(ev.detail)
+            self.halts.setdefault(ev.version, {})[p] = data
+            for agent, events in data.get("relay", {}).items():
+                self.absorb(events)
+        elif k == "idle":
+            self.idle.setdefault(ev.version, set()).add(p)
         elif k == "ready":
             self.ready_at[p] = ev.t
         elif k == "refused":

@@ -202,25 +202,34 @@ def gather(mission, agents_dir: Path, children: dict[str, Child], wall: dict,
     records.sort(key=lambda x: x.t)
     merged = out_dir / "execution.jsonl"
     merged.write_text("".join(x.to_json() + "\n" for x in records), encoding="utf-8")
+    # robots the survivors took out of the team (and re-planned without)
+    out = {k: v for r in results.values() for k, v in (r.get("out") or {}).items()}
     failures = []
     for a, c in sorted(children.items()):
         r = results.get(a)
+        if a in out and (r is None or "ok" not in r):
+            continue                       # lost, and the survivors carried on
         if r is None or "ok" not in r or (c.code not in (0, 1, 2) and not r.get("failure")):
             failures.append((0, a, f"{a}: its process ended with exit {c.code} and no result "
                                    f"(killed or crashed)"))
         elif r.get("failure"):
             failures.append((0 if r.get("failed_agent") == a else 1, a, r["failure"]))
     failures.sort()
+    versions, replans = _versions(plan, agents_dir, results)
+    up = [r for a, r in results.items() if a not in out]
     outcome = Outcome(
-        ok=not failures and all(r.get("ok") for r in results.values()) and
-        len(results) == len(children),
+        ok=not failures and bool(up) and all(r.get("ok") for r in up),
         failure=failures[0][2] if failures else "",
         failed_agent=failures[0][1] if failures else "",
         safe_state=[line for a in sorted(results) for line in results[a].get("safe_state", [])],
         duration_s=max((x.t for x in records), default=0.0),
         cpu_s=sum(c.cpu_s for c in children.values()),
         wall_s=max((c.wall_s for c in children.values()), default=0.0))
-    outcome.versions = [(0.0, plan)]
+    outcome.versions = versions
+    outcome.replans = replans
+    outcome.out = out
+    if replans:
+        outcome.out_of_reach = dict(replans[-1].dropped)
     summary = summarise(plan, records, outcome.failure, wall, outcome.versions, outcome)
     files = write_outputs(plan, summary, out_dir, outcome)
     files["log"] = merged
@@ -234,6 +243,29 @@ def gather(mission, agents_dir: Path, children: dict[str, Child], wall: dict,
     files["summary"].write_text(json.dumps(d, indent=1) + "\n", encoding="utf-8")
     ok = outcome.ok and summary.ok and bool(wall.get("ok"))
     return RunResult(ok, [], "", outcome, summary, files)
+
+
+def _versions(plan, agents_dir: Path, results: dict) -> tuple[list, list]:
+    """Every plan version with its take-over time, and the re-plans, from the survivor
+    that flew the most versions (all survivors built the same ones)."""
+    from executive.replan import Replan
+    from planner.plan import read_plan
+
+    best = max(results.items(), key=lambda kv: len(kv[1].get("replans") or []), default=None)
+    if best is None or not best[1].get("replans"):
+        return [(0.0, plan)], []
+    a, r = best
+    versions = [(0.0, plan)]
+    replans = []
+    times = r.get("versions_t") or []
+    for k, d in enumerate(r["replans"]):
+        rp = Replan(**d)
+        replans.append(rp)
+        path = agents_dir / a / f"plan-{rp.version}.json"
+        if not rp.error and path.exists():
+            t = times[len(versions)] if len(versions) < len(times) else rp.t_s
+            versions.append((t, read_plan(path)))
+    return versions, replans
 
 
 def run_demo_distributed(mission_path: str | None, out_dir: Path, speedup: float = 5.0,

@@ -55,8 +55,9 @@ class MissionClock:
         time.sleep(max(0.0, seconds) / self.rate)
 
 
-def team_plan(mission, problem, outcome, solver: dict) -> Plan:
-    """The whole team's plan from every agent's final schedule (the same in every process)."""
+def team_plan(mission, problem, outcome, solver: dict, state=None) -> Plan:
+    """The whole team's plan from every agent's final schedule (the same in every process);
+    `state`: the MissionState a re-plan continues from."""
     from planner.gpgp.solver import schedule_from_finals
     from planner.plan import build_plan
 
@@ -64,7 +65,7 @@ def team_plan(mission, problem, outcome, solver: dict) -> Plan:
     schedule, _choice, objective = schedule_from_finals(problem, outcome.finals, priority)
     return build_plan(mission, problem, schedule,
                       {**solver, "transport": "zenoh", "objective": objective},
-                      outcome.planning_s)
+                      outcome.planning_s, state)
 
 
 def only(agent: str):
@@ -85,8 +86,10 @@ class Watch:
     """Called every loop of the Executive: polls the Board and stops the run when a peer
     failed or its liveliness token went away (without saying bye first)."""
 
-    def __init__(self, board: NetBoard, liveness, sessions: dict[str, str], me: str, t0_unix):
+    def __init__(self, board: NetBoard, liveness, sessions: dict[str, str], me: str, t0_unix,
+                 stop_on_loss: bool = True):
         self.board, self.liveness, self.sessions, self.me = board, liveness, sessions, me
+        self.stop_on_loss = stop_on_loss         # False: the survivors re-plan instead
         self.seen = len(liveness.events())
         self.nfail = 0
         self.lost: dict[str, dict] = {}
@@ -104,6 +107,8 @@ class Watch:
                     and e.agent not in self.board.byes:
                 self.lost[e.agent] = {"agent": e.agent, "session": e.session,
                                       "seen_unix": e.wall_time}
+                if not self.stop_on_loss:
+                    continue
                 why = why or (f"{e.agent} lost: its liveliness token went away at "
                               f"{e.wall_time - self.t0_unix():.1f} wall s after the start "
                               "(its process died or its network is gone)")
@@ -122,8 +127,11 @@ class Watch:
 def fly_agent(mission, plan: Plan, me: str, configs: dict, session, liveness, mission_id: str,
               session_id: str, sessions: dict[str, str], rate: float, out_dir: Path,
               say: Callable[[str], None] = print, join_s: float = 30.0,
-              progress: bool = True) -> int:
-    """Fly `me`'s part of `plan`; 0 done, 1 failed or stopped, 2 not started."""
+              progress: bool = True, replan=None) -> int:
+    """Fly `me`'s part of `plan`; 0 done, 1 failed or stopped, 2 not started.
+
+    replan: (problem, GpgpParams, variant, seed) to re-plan among the survivors when a
+    peer is lost (executive/distributed_replan.py); None: a lost peer stops everyone."""
     from executive.cli import fence_of, heights_of
     from mavlink_iface.signing import SigningError
     from transport.zenoh_transport import ZenohTransport
@@ -141,7 +149,8 @@ def fly_agent(mission, plan: Plan, me: str, configs: dict, session, liveness, mi
     board = NetBoard(me, team, transport, claim_table(plan, configs),
                      lead_s=MEET_LEAD_WALL_S * rate)
     start_unix = [0.0]
-    watch = Watch(board, liveness, sessions, me, lambda: start_unix[0] or wall0)
+    watch = Watch(board, liveness, sessions, me, lambda: start_unix[0] or wall0,
+                  stop_on_loss=replan is None)
     links = {}
     try:
         try:
@@ -177,8 +186,21 @@ def fly_agent(mission, plan: Plan, me: str, configs: dict, session, liveness, mi
         executive.ctx.board = board
         executive.ctx.fence = fence
         executive.on_loop = watch
+        recoverer = None
+        if replan is not None:
+            from executive.distributed_replan import NetRecoverer, ReplanContext
+            recoverer = NetRecoverer(executive, board, watch, ReplanContext(
+                mission, replan[0], session, liveness, mission_id, session_id, replan[1],
+                replan[2], replan[3], configs, out, say))
+            executive.recover = recoverer
         outcome = executive.run()
         log.close()
+        if recoverer is not None:
+            from dataclasses import asdict
+            result.update(replans=[asdict(r) for r in recoverer.replans],
+                          replan_timings=recoverer.timings,
+                          versions_t=[t for t, _ in recoverer.versions],
+                          out=recoverer.out)
         result.update(ok=outcome.ok, failure=outcome.failure, failed_agent=outcome.failed_agent,
                       safe_state=outcome.safe_state, duration_s=outcome.duration_s,
                       start_unix=start_unix[0], t0_clock=executive.ctx.t0,

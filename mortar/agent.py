@@ -58,6 +58,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="mission clock = Unix time x R; 1 in the field (robots' clocks "
                         "synchronised), a SITL's speed-up against a sped-up simulator")
     p.add_argument("--quiet", action="store_true", help="no progress lines while flying")
+    p.add_argument("--no-replan", action="store_true",
+                   help="a lost peer stops every robot (hold, then land) instead of the "
+                        "survivors re-planning the rest among themselves")
     p.add_argument("--variant", default="mortar", choices=("mortar", "paper"))
     p.add_argument("--criteria", metavar="A,B,G", help="alpha,beta,gamma (sum 1)")
     p.add_argument("--delta", type=float, help="delta in [0.5, 1)")
@@ -207,7 +210,8 @@ def _fly(args, mission, problem, agent_id, mission_id, session, liveness, out, p
         print(text, flush=True)
     return fly_agent(mission, plan, agent_id, configs, session, liveness, mission_id,
                      out.session, out.sessions, args.clock_rate, Path(args.output), say,
-                     args.join_s, not args.quiet)
+                     args.join_s, not args.quiet,
+                     None if args.no_replan else (problem, params, args.variant, args.seed))
 
 
 def _report_plan(args, mission, agent_id, mission_id, params, lease, team, out) -> int:

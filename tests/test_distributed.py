@@ -325,3 +325,31 @@ def test_tls_with_user_password_on_loopback(tmp_path):
                           text=True)
     assert done.returncode == 0, done.stderr
     same_plan(json.loads(plan.read_text()), plan_in_process(mission, tmp_path / "local.json"))
+
+
+# ---------------------------------------------------------------- flying, one process each
+def test_demo_distributed_builds_paper_mission1(tmp_path):
+    """Three agent processes plan over Zenoh and fly their own schedules against the mock
+    (the joint orange brick included): one log, one summary, the wall right, each process's
+    CPU reported."""
+    out = tmp_path / "demo"
+    p = mortar("demo", str(MISSIONS / "paper_mission1.yaml"), "--distributed", "-o", str(out),
+               "--speedup", "3", "--quiet")
+    stdout, stderr = p.communicate(timeout=600)
+    assert p.returncode == 0, stdout[-3000:] + stderr[-2000:]
+    assert "demo OK: the wall is right" in stdout and "bricks placed: 11/11" in stdout
+    for a in ("uav1", "uav2", "ugv1"):
+        assert f"process {a}: exit 0, CPU " in stdout
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["ok"] and summary["wall"]["ok"]
+    assert 0.9 <= summary["executed_makespan_ratio"] <= 1.15
+    procs = summary["processes"]
+    assert set(procs) == {"uav1", "uav2", "ugv1"}
+    assert all(v["exit"] == 0 and v["cpu_s"] > 0 for v in procs.values())
+    records = [json.loads(line) for line in (out / "execution.jsonl").read_text().splitlines()]
+    assert {r["agent"] for r in records} >= {"uav1", "uav2"}
+    assert [r["t"] for r in records] == sorted(r["t"] for r in records)
+    joint = [r for r in records if r["event"] == "grab" and r["detail"] == "B1.3"]
+    assert {r["agent"] for r in joint} == {"uav1", "uav2"}     # the joint carry, two processes
+    plan = json.loads((out / "plan.json").read_text())
+    assert plan["solver"]["transport"] == "zenoh" and plan["solver"]["processes"] == 3

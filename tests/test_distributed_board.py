@@ -134,7 +134,7 @@ def test_a_rendezvous_starts_at_the_same_time_everywhere():
     assert ra.complete and rb.complete
     assert ra.start_t == rb.start_t == 12.5 + 0.5       # the latest arrival + the lead
     assert ra.duration == rb.duration == 5.0
-    assert "B1/GP/transit" in boards["c"].meetings       # a bystander folds it in too
+    assert "v1:B1/GP/transit" in boards["c"].meetings    # a bystander folds it in too
 
 
 def test_events_are_applied_once_and_in_order_per_sender():

@@ -1,0 +1,305 @@
+"""Survivors carry on: when a peer's liveliness token goes away, the robots still up agree
+on one state and re-plan the rest among themselves over the network.
+
+Plugged into the local Executive as its recovery (the executor's `recover` hooks: `step`,
+`on_failure`, `idle`, `fill`):
+
+1. **drain**: my runner finishes the action it is in (a joint action with the lost robot
+   is dropped at once) and hovers;
+2. **halt**: I publish a `halt` event: my position, the brick I hold, and every event of
+   the lost robot I hold (a relay, so all survivors end with the same events of it);
+3. **agree**: once a halt of the current plan version from every survivor is in (each
+   sender's events arrive in order, so I then hold all their events before the halt), every
+   survivor folds the same events into the same `MissionState` (planner/state.py);
+4. **re-plan**: the survivors' GPGP agents re-coordinate over Zenoh (channel
+   `replan<v>`) on `restrict(problem, state)` — in a worker thread, so setpoints keep
+   streaming — and each builds the same new plan from every survivor's final schedule;
+5. **apply**: the Board switches to the new version (its claims, fresh rendezvous) and my
+   runner gets its new actions (done ones stay done).
+
+If the agreement or the re-plan does not finish within AGREE_S / the planning timeouts,
+the survivor fails with the reason and comes to its safe state (hold, then land).  A peer
+that comes back is a new session: never one of the survivors (transport/liveness.py).
+The executive ends once every robot still up has said `idle` for the current version.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+from executive.replan import Replan, carried_brick, changes, picked_positions, placed_bricks
+from executive.runner import ActionFailed
+from planner.state import AgentState, MissionState
+
+AGREE_S = 10.0            # wall s for every survivor's halt to arrive
+
+
+@dataclass
+class ReplanContext:
+    mission: object
+    problem: object                 # the full problem (restricted from each state)
+    session: object
+    liveness: object
+    mission_id: str
+    session_id: str
+    params: object
+    variant: str
+    seed: int
+    configs: dict
+    out_dir: Path
+    say: Callable[[str], None]
+
+
+def agreed_state(mission, plan, version: int, halts: dict[str, dict], finished: dict,
+                 pile_taken: set, out: dict[str, str]) -> MissionState:
+    """The state every survivor computes from the same halts and events."""
+    t = max(h["t"] for h in halts.values())
+    placed = placed_bricks(finished)
+    held = {a: h.get("carrying") for a, h in halts.items()}
+    for a, b in list(held.items()):          # a joint brick needs every carrier still up
+        need = set(plan.bricks.get(b, {}).get("agents", [])) if b else set()
+        if b and {x for x, y in held.items() if y == b} != need:
+            held[a] = None
+    agents = [AgentState(a, True, tuple(h["pos"]) if h.get("pos") else None, t, held[a])
+              for a, h in sorted(halts.items())]
+    for a in mission.agents:
+        if a.id not in halts:
+            agents.append(AgentState(a.id, False, None, t, None,
+                                     out.get(a.id, "not up at the re-plan")))
+    taken: dict[str, list[int]] = {}
+    for colour, k in sorted(pile_taken):
+        taken.setdefault(colour, []).append(k)
+    return MissionState(mission.sha256, t, version, tuple(sorted(placed)), (), tuple(agents),
+                        {c: tuple(v) for c, v in taken.items()}, {})
+
+
+class NetRecoverer:
+    def __init__(self, executive, board, watch, ctx: ReplanContext):
+        self.ex, self.board, self.watch, self.ctx = executive, board, watch, ctx
+        self.me = board.me
+        self.phase = "run"                 # run | drain | agree | planning
+        self.out: dict[str, str] = {}      # robots out: why
+        self.reasons: list[str] = []
+        self.replans: list[Replan] = []
+        self.versions = [(0.0, executive.plan)]
+        self.pile_taken: set = set()
+        self.current: Replan | None = None
+        self.state: MissionState | None = None
+        self.deadline = 0.0
+        self._thread: threading.Thread | None = None
+        self._result: tuple | None = None
+        self.timings: list[dict] = []      # per re-plan: detection, agreement, planning (wall)
+
+    @property
+    def runner(self):
+        return self.ex.runners[0]
+
+    @property
+    def version(self) -> int:
+        return self.board.version
+
+    def survivors(self) -> list[str]:
+        alive = self.ctx.liveness.alive()
+        return sorted([self.me] + [p for p in self.board.peers_
+                                   if p not in self.out and p not in self.board.byes
+                                   and self.watch.sessions.get(p) in alive.get(p, ())])
+
+    # -- the executor's hooks ---------------------------------------------------------------
+    @property
+    def idle(self) -> bool:
+        if self.phase != "run":
+            return False
+        done = self.board.idle.get(self.version, set())
+        return all(p in done or p in self.board.byes for p in self.survivors())
+
+    def on_failure(self, r, exc, t: float):
+        return exc                          # my own failure: my safe state; peers stop
+
+    def fill(self, out) -> None:
+        out.replans = list(self.replans)
+        out.versions = list(self.versions)
+        out.out = dict(self.out)
+
+    def step(self, t: float):
+        if self.phase == "run":
+            return self._run(t)
+        if self.phase == "drain":
+            if self.runner.hovering or self.runner.done:
+                self._halt(t)
+            return None
+        if self.phase == "agree":
+            return self._agree(t)
+        return self._planning(t)
+
+    # -- phases -----------------------------------------------------------------------------
+    def _run(self, t: float):
+        new = [a for a in self.watch.lost if a not in self.out]
+        if new:
+            for a in new:
+                self.out[a] = "lost: its liveliness token went away"
+                self.ex.log.add(t, a, "", "lost", None, "liveliness token went away")
+            self.reasons.append(f"{', '.join(new)} lost")
+            self.timings.append({"lost": new, "seen_unix": min(
+                self.watch.lost[a]["seen_unix"] for a in new), "drain_unix": time.time()})
+            self.ctx.say(f"{self.me}: {', '.join(new)} lost: finishing my action, then "
+                         "re-planning with the survivors")
+            self._drain()
+            self.phase = "drain"
+            return None
+        if self.runner.done and self.version not in self._said():
+            self.board.say_idle()
+        return None
+
+    def _said(self) -> set[int]:
+        return {v for v, who in self.board.idle.items() if self.me in who}
+
+    def _drain(self) -> None:
+        r = self.runner
+        carried = getattr(r, "carrying", None)
+        if carried and set(self.ex.plan.bricks.get(carried, {}).get("agents", ())) & set(self.out):
+            # a joint brick whose partner is lost: it falls with the partner's failsafe, and
+            # one carrier alone cannot hold it (restrict() treats it the same way)
+            r.carrying = None
+            r.log("give_up", f"{carried}: its partner is lost")
+        if r.done or r.hovering:
+            return
+        partners = set(r.current.partners) if r.current else set()
+        if r.current is None or partners & set(self.out):
+            r.hold_now()
+        else:
+            r.hold_after = True
+
+    def _halt(self, t: float) -> None:
+        r, board = self.runner, self.board
+        placed = placed_bricks(board.finished)
+        pos = r.position()
+        data = {"t": round(t, 6), "pos": None if pos is None else [round(v, 4) for v in pos],
+                "carrying": None if r.done else carried_brick(r, self.ex.plan, board.finished,
+                                                              placed),
+                "relay": {a: board.relay_of(a) for a in sorted(self.out)}}
+        board.halt(t, data)
+        self.timings[-1]["halt_unix"] = time.time()
+        self.deadline = time.monotonic() + AGREE_S
+        self.phase = "agree"
+
+    def _agree(self, t: float):
+        board = self.board
+        new = [a for a in self.watch.lost if a not in self.out]
+        for a in new:                      # lost while we agree: out as well
+            self.out[a] = "lost: its liveliness token went away"
+        halts = board.halts.get(self.version, {})
+        survivors = self.survivors()
+        if not all(a in halts for a in survivors):
+            if time.monotonic() > self.deadline:
+                missing = [a for a in survivors if a not in halts]
+                return ActionFailed(self.me, "", f"survivors did not agree on the state within "
+                                    f"{AGREE_S:g} s (no halt from {', '.join(missing)})",
+                                    "internal")
+            return None
+        agreed = {a: h for a, h in halts.items() if a in survivors}
+        for a in self.out:
+            board.cut.add(a)               # every survivor holds the same events of it now
+        self.pile_taken |= picked_positions(self.ex.plan, board.finished)
+        self.state = agreed_state(self.ctx.mission, self.ex.plan, self.version, agreed,
+                                  board.finished, self.pile_taken, self.out)
+        self.current = Replan(self.version + 1, self.state.t_s,
+                              ", ".join(dict.fromkeys(self.reasons)))
+        self.timings[-1]["agreed_unix"] = time.time()
+        self.timings[-1]["survivors"] = sorted(agreed)
+        self.ex.log.add(t, "", "", "replan_start", None,
+                        f"v{self.version + 1}: {self.current.reason}; survivors "
+                        f"{', '.join(sorted(agreed))}")
+        self._result = None
+        self._thread = threading.Thread(target=self._work, args=(self.state, sorted(agreed)),
+                                        daemon=True, name="mortar-net-replan")
+        self._thread.start()
+        self.phase = "planning"
+        return None
+
+    def _work(self, state: MissionState, survivors: list[str]) -> None:
+        from executive.distributed_run import team_plan
+        from planner.check import check_plan
+        from planner.gpgp.network import NetParams, plan_agent, slot
+        from planner.plan import build_plan
+        from planner.state import restrict
+        from transport.zenoh_transport import ZenohTransport
+
+        c = self.ctx
+        started = time.perf_counter()
+        transport = None
+        try:
+            r = restrict(c.problem, state, c.mission)
+            solver = {"name": "gpgp", "variant": c.variant, "seed": c.seed,
+                      "from_state": {"t_s": state.t_s, "plan_version": state.plan_version + 1,
+                                     "placed": list(r.placed), "dropped": dict(r.dropped)}}
+            if not r.problem.bricks:
+                plan = build_plan(c.mission, r.problem, {}, {**solver, "note":
+                                  "nothing left to plan"}, 0.0, state)
+            else:
+                transport = ZenohTransport(c.session, c.mission_id, self.me,
+                                           tuple(a.id for a in r.problem.agents),
+                                           f"replan{state.plan_version + 1}", c.session_id,
+                                           slot=slot)
+                out = plan_agent(r.problem, self.me, transport, c.liveness, c.params,
+                                 c.variant, c.seed, NetParams(join_s=5.0, retry_s=0.5,
+                                                              timeout_s=10.0, linger_s=2.0))
+                plan = team_plan(c.mission, r.problem, out, solver, state)
+            problems = check_plan(c.mission, plan, state)
+            if problems:
+                raise RuntimeError(f"the new plan violates the model: {problems[0]}")
+            self._result = (plan, "", time.perf_counter() - started)
+        except Exception as exc:  # noqa: BLE001 - a failed re-plan ends in the safe state
+            self._result = (None, f"{type(exc).__name__}: {exc}", time.perf_counter() - started)
+        finally:
+            if transport is not None:
+                transport.close()
+
+    def _planning(self, t: float):
+        if self._thread is None or self._thread.is_alive():
+            return None
+        self._thread = None
+        plan, error, secs = self._result
+        rp = self.current
+        rp.planning_s = secs
+        self.timings[-1]["planned_unix"] = time.time()
+        self.timings[-1]["planning_s"] = secs
+        if plan is None:
+            rp.error = error
+            self.replans.append(rp)
+            return ActionFailed(self.me, "", f"re-plan among the survivors failed: {error}",
+                                "internal")
+        self._apply(plan, rp, t)
+        return None
+
+    def _apply(self, plan, rp: Replan, t: float) -> None:
+        from executive.distributed_airspace import claim_table
+        from planner.plan import write_plan
+
+        ex, board = self.ex, self.board
+        info = plan.solver.get("from_state", {})
+        rp.dropped = dict(info.get("dropped", {}))
+        rp.placed = len(info.get("placed", []))
+        rp.to_build = len(plan.bricks)
+        rp.moved = changes(ex.plan, plan)
+        self.replans.append(rp)
+        keep = set(placed_bricks(board.finished))
+        keep |= {a.carrying for a in self.state.agents if a.carrying}
+        for table in (board.finished, board.started):
+            for aid in [k for k in table if k.count("/") == 2 and k.split("/")[2] not in keep]:
+                del table[aid]
+        board.new_version(rp.version, claim_table(plan, self.ctx.configs))
+        ex.plan = plan
+        self.versions.append((t, plan))
+        write_plan(plan, Path(self.ctx.out_dir) / f"plan-{rp.version}.json")
+        ex.log.add(t, "", "", "replan", None, rp.line())
+        self.ctx.say(f"{self.me}: re-plan " + rp.line())
+        r = self.runner
+        if r.done:
+            r._prepared = False
+        r.new_plan(plan.agents.get(self.me, {}).get("actions", []))
+        self.reasons = []
+        self.phase = "run"
