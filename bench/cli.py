@@ -98,6 +98,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                                     "agent killed (kill -9) or frozen (SIGSTOP).")
     d.add_argument("--runs", type=int, default=5, help="planning runs per mode (default 5)")
     d.add_argument("--kills", type=int, default=10, help="liveness runs per signal (default 10)")
+    d.add_argument("--flight", action="store_true",
+                   help="instead: demo --distributed on paper_mission2 once, then --kills runs "
+                        "with one UAV's agent killed at a random time")
+    d.add_argument("--speedup", type=float, default=4.0, help="with --flight (default 4)")
     d.add_argument("--csv", default=None, metavar="PATH",
                    help="per-run CSV (default bench/results/distributed.csv)")
     d.add_argument("--out", default=None, metavar="MD",
@@ -262,6 +266,9 @@ def cmd_distributed(args: argparse.Namespace) -> int:
     for flag, value in (("--runs", args.runs), ("--kills", args.kills)):
         if value < 1:
             raise InputError([Problem(flag, f"must be at least 1, got {value}")])
+    if args.flight:
+        return distributed.main_flights(args.kills, args.speedup, args.csv or
+                                        distributed.FLIGHT_CSV, args.out, _command())
     return distributed.main(runs=args.runs, kills=args.kills,
                             csv_path=args.csv or distributed.DEFAULT_CSV, out=args.out,
                             command=_command())

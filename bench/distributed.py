@@ -10,6 +10,11 @@ messages and bytes, and whether the assembled plan equals the in-process one.
 Liveness: a `mortar agent` waits for its team with its token up; a monitor session in
 this process connected to it records when the token's DELETE arrives after `kill -9`
 (TCP reset) and after SIGSTOP (only the transport lease can tell), over K runs each.
+
+Flight (`--flight`): `mortar demo paper_mission2 --distributed` once (wall, each robot
+process's CPU from os.wait4), then K runs with one UAV's agent killed (SIGKILL) at a
+seeded random time: detection, re-planning time, and what the survivors built against the
+most their re-plan could still build.
 """
 
 from __future__ import annotations
@@ -31,6 +36,7 @@ MISSION = ROOT / "configs" / "missions" / "paper_mission2.yaml"
 WAITER_MISSION = ROOT / "configs" / "missions" / "paper_mission1.yaml"
 AGENTS = ROOT / "configs" / "agents"
 DEFAULT_CSV = report.RESULTS / "distributed.csv"
+FLIGHT_CSV = report.RESULTS / "distributed_flight.csv"
 
 
 @dataclass(frozen=True)
@@ -246,3 +252,170 @@ def main(runs: int, kills: int, csv_path: str | Path, out: str | None, command: 
         print(f"rewrote the distributed section of {out}", file=sys.stderr)
     bad = [r for r in local + remote if not r.same_plan]
     return 1 if bad else 0
+
+
+# ---------------------------------------------------------------- flying, one process each
+@dataclass(frozen=True)
+class FlightRow:
+    run: int                  # -1: the clean run (nobody killed)
+    seed: int
+    killed: str               # agent killed ("" for the clean run)
+    kill_at_s: float          # wall s after the common start
+    exit: int                 # the demo's exit code (0 right, 3 best allowed, 1 failed)
+    wall_ok: bool             # every built slot right (and complete for the clean run)
+    placed: int               # bricks on the wall at the end (world report)
+    most: int                 # placed at the re-plan + what the re-plan still planned
+    slots: int
+    detect_s: float           # kill to the survivors' DELETE (worst survivor)
+    replan_s: float           # DELETE to the new plan in hand (drain + agree + plan), worst
+    planning_s: float         # the GPGP re-coordination itself, worst survivor
+    survivors: int
+    extra: int                # bricks resting outside a slot (placed twice or astray)
+    cpu_s: str                # per process: agent=CPU s
+    wall_s: float             # the demo, start to end
+
+
+def _flight(run: int, seed: int, speedup: float, kill: tuple[str, float] | None,
+            workdir: Path) -> FlightRow:
+    from executive.demo import wall_verdict
+    from executive.distributed_demo import run_demo_distributed
+    from sitl_mock.realism import Realism
+
+    lines: list[str] = []
+    out = workdir / f"run{run}"
+    started = time.monotonic()
+    code = run_demo_distributed(str(FLIGHT_MISSION), out, speedup, None, False, lines.append,
+                                Realism(), None, kill)
+    wall = time.monotonic() - started
+    summary_path = out / "summary.json"
+    if not summary_path.exists():
+        raise RuntimeError(f"flight run {run} wrote no summary: " + " | ".join(lines[-8:]))
+    s = json.loads(summary_path.read_text())
+    world = s.get("wall") or {}
+    slots = world.get("slots", [])
+    placed = sum(1 for x in slots if x.get("placed"))
+    procs = s.get("processes", {})
+    detect = replan = planning = math.nan
+    survivors = len(procs)
+    most = len(slots)
+    if kill is not None:
+        killed_unix = procs.get(kill[0], {}).get("killed_unix")
+        seen, plans, totals = [], [], []
+        for a, p in procs.items():
+            if a == kill[0]:
+                continue
+            for lost in p.get("lost_seen", []):
+                if lost["agent"] == kill[0] and killed_unix:
+                    seen.append(lost["seen_unix"] - killed_unix)
+            res = json.loads((out / "agents" / a / "result.json").read_text()) \
+                if (out / "agents" / a / "result.json").exists() else {}
+            for t in res.get("replan_timings", []):
+                if "planned_unix" in t:
+                    totals.append(t["planned_unix"] - t["seen_unix"])
+                    plans.append(t.get("planning_s", math.nan))
+        detect = max(seen) if seen else math.nan
+        replan = max(totals) if totals else math.nan
+        planning = max(plans) if plans else math.nan
+        survivors = len(procs) - 1
+        rp = (s.get("replans") or [])
+        if rp:
+            most = rp[-1]["placed"] + rp[-1]["to_build"]
+    complete, right = wall_verdict(_Wall(world))
+    return FlightRow(run, seed, kill[0] if kill else "", kill[1] if kill else math.nan, code,
+                     complete if kill is None else right, placed, most, len(slots), detect,
+                     replan, planning, survivors, len(world.get("extra", [])),
+                     " ".join(f"{a}={p['cpu_s']:.1f}" for a, p in sorted(procs.items())), wall)
+
+
+class _Wall:
+    def __init__(self, wall):
+        self.wall = wall
+
+
+FLIGHT_MISSION = ROOT / "configs" / "missions" / "paper_mission2.yaml"
+
+
+def flights(kill_runs: int, speedup: float, seed0: int = 1) -> list[FlightRow]:
+    import random
+
+    from planner.mission import load_mission
+    from planner.solvers import SolveOptions, plan_mission
+
+    mission = load_mission(FLIGHT_MISSION)
+    plan, _ = plan_mission(mission, "gpgp", SolveOptions())
+    flight_wall = plan.metrics.makespan_s / speedup
+    uavs = sorted(a.id for a in mission.agents if a.type == "uav")
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        rows.append(_flight(-1, 0, speedup, None, Path(tmp)))
+        print(f"clean run: exit {rows[-1].exit}", file=sys.stderr)
+        for k in range(kill_runs):
+            rng = random.Random(seed0 + k)
+            victim = rng.choice(uavs)
+            at = round(rng.uniform(0.1, 0.8) * flight_wall, 1)
+            rows.append(_flight(k, seed0 + k, speedup, (victim, at), Path(tmp)))
+            print(f"kill run {k}: {victim} at {at} s: exit {rows[-1].exit}", file=sys.stderr)
+    return rows
+
+
+def render_flights(rows: list[FlightRow], speedup: float, command: str) -> str:
+    clean = [r for r in rows if r.run < 0]
+    kills = [r for r in rows if r.run >= 0]
+    lines = [
+        "## Distributed flight (one `mortar agent` process per robot, Board over Zenoh)",
+        "",
+        f"Measured {time.strftime('%Y-%m-%d')} with `{command}` on {report.machine()} "
+        f"(shared with other jobs). `mortar demo configs/missions/paper_mission2.yaml "
+        f"--distributed` at {speedup:g}x: the SITL mock in the bench's process, one agent "
+        "process per robot on loopback (Zenoh lease 3 s); CPU is each child's resource "
+        "usage from its start to its exit (os.wait4), planning, preflight and flight.",
+        "",
+        "| run | exit | wall | bricks placed | CPU s per process | wall s |",
+        "|---|---|---|---|---|---|",
+    ]
+    for r in clean:
+        lines.append(f"| nobody killed | {r.exit} | {'right' if r.wall_ok else 'NOT right'} | "
+                     f"{r.placed}/{r.slots} | {r.cpu_s} | {r.wall_s:.0f} |")
+    if kills:
+        lines += [
+            "",
+            f"**One UAV's agent killed (SIGKILL) at a random time**, {len(kills)} seeded runs "
+            "(seed k: the UAV and the time, uniform over 10–80 % of the planned flight): "
+            "detection = kill to the survivors' liveliness DELETE (worst survivor); "
+            "re-plan = DELETE to the new plan in hand (finishing the current action, the "
+            "halt agreement and the GPGP re-coordination); most = placed at the re-plan + "
+            "what the survivors' new plan still builds (restrict() drops what needs the lost "
+            "UAV, e.g. an orange brick, and what rests on it).",
+            "",
+            "| seed | killed at | exit | detection s | re-plan s (GPGP s) | built / most / "
+            "slots | wall right as built | extra bricks | CPU s per process |",
+            "|---|---|---|---|---|---|---|---|---|",
+        ]
+        for r in kills:
+            lines.append(
+                f"| {r.seed} | {r.killed} {r.kill_at_s:.1f} s | {r.exit} | {report.num(r.detect_s)}"
+                f" | {report.num(r.replan_s, 2)} ({report.num(r.planning_s, 2)}) | "
+                f"{r.placed} / {r.most} / {r.slots} | {'yes' if r.wall_ok else 'NO'} | "
+                f"{r.extra} | {r.cpu_s} |")
+        det = [r.detect_s for r in kills if r.detect_s == r.detect_s]
+        rep = [r.replan_s for r in kills if r.replan_s == r.replan_s]
+        lines += [
+            "",
+            f"Detection median {_stat(det)} s over {len(det)} runs; re-plan median "
+            f"{_stat(rep)} s; survivors built what their plan allowed (built = most) in "
+            f"{sum(1 for r in kills if r.placed >= r.most)}/{len(kills)} runs; runs that did "
+            f"not re-plan: {sum(1 for r in kills if r.replan_s != r.replan_s)}.",
+        ]
+    return "\n".join(lines)
+
+
+def main_flights(kill_runs: int, speedup: float, csv_path: str | Path, out: str | None,
+                 command: str) -> int:
+    rows = flights(kill_runs, speedup)
+    report.write_csv(rows, csv_path)
+    body = render_flights(rows, speedup, command)
+    print(body)
+    if out:
+        report.update_section("distributed-flight", body, out)
+        print(f"rewrote the distributed-flight section of {out}", file=sys.stderr)
+    return 0 if all(r.wall_ok for r in rows) else 1

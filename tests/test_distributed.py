@@ -353,3 +353,36 @@ def test_demo_distributed_builds_paper_mission1(tmp_path):
     assert {r["agent"] for r in joint} == {"uav1", "uav2"}     # the joint carry, two processes
     plan = json.loads((out / "plan.json").read_text())
     assert plan["solver"]["transport"] == "zenoh" and plan["solver"]["processes"] == 3
+
+
+def test_survivors_replan_when_a_uav_agent_is_killed(tmp_path):
+    """kill -9 of uav2's agent mid-flight: the survivors see its token go within 3 s,
+    agree on one state, re-plan over Zenoh and build all that is left within their reach;
+    the demo says the wall is the best the loss allowed (exit 3)."""
+    from executive.distributed_demo import run_demo_distributed
+    from sitl_mock.realism import Realism
+
+    out = tmp_path / "kill"
+    lines: list[str] = []
+    code = run_demo_distributed(str(MISSIONS / "paper_mission1.yaml"), out, 3.0, None, False,
+                                lines.append, Realism(), None, ("uav2", 30.0))
+    text = "\n".join(lines)
+    assert code in (0, 3), text[-4000:]
+    summary = json.loads((out / "summary.json").read_text())
+    procs = summary["processes"]
+    assert procs["uav2"]["exit"] == -9 and procs["uav2"]["killed_unix"]
+    for a in ("uav1", "ugv1"):
+        assert procs[a]["exit"] == 0, text[-3000:]
+        seen = [x for x in procs[a]["lost_seen"] if x["agent"] == "uav2"]
+        assert seen and 0 <= seen[0]["seen_unix"] - procs["uav2"]["killed_unix"] <= 3.0
+    assert summary["out"] == {"uav2": "lost: its liveliness token went away"}
+    (rp,) = summary["replans"]
+    assert rp["version"] == 2 and not rp["error"] and "uav2 lost" in rp["reason"]
+    wall = summary["wall"]
+    placed = [s["id"] for s in wall["slots"] if s["placed"]]
+    assert len(placed) == rp["placed"] + rp["to_build"]       # all the survivors could
+    assert not wall["extra"]                                   # nothing placed twice
+    assert all(s["error_m"] <= 0.05 for s in wall["slots"] if s["placed"])
+    # both survivors built the same new plan
+    plans = [json.loads((out / "agents" / a / "plan-2.json").read_text()) for a in ("uav1", "ugv1")]
+    assert plans[0]["agents"] == plans[1]["agents"] and plans[0]["bricks"] == plans[1]["bricks"]
