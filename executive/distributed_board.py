@@ -182,7 +182,7 @@ class NetBoard(Board):
     def absorb(self, events: list[dict]) -> None:
         """Take relayed events (de-duplicated and ordered like any other)."""
         for d in events:
-            self._event(BoardEvent.from_dict(d), relayed=True)
+            self._event(BoardEvent.from_dict(d))
 
     def new_version(self, version: int, claims: list[Claim]) -> None:
         """Fly plan `version` from now: its claims; rendezvous keys carry the version."""
@@ -317,11 +317,9 @@ class NetBoard(Board):
                 self.stats["resent"] += 1
                 self.transport.send(ev, p)
 
-    def _event(self, ev: BoardEvent, relayed: bool = False) -> None:
+    def _event(self, ev: BoardEvent) -> None:
         p = ev.sender
         if p not in self.have or p in self.cut:
-            return
-        if relayed and p not in self.events_of:
             return
         if ev.n <= self.have[p] or ev.n in self._buffer[p]:
             self.stats["duplicates"] += 1

@@ -226,7 +226,8 @@ def _barrier(board: NetBoard, watch: Watch, team, timeout_s: float) -> str:
     """Wait until every team member is ready; the reason not to start ('' to go)."""
     end = time.monotonic() + timeout_s
     while True:
-        why = watch.check()
+        why = watch.check() or "; ".join(f"{a} lost (its liveliness token went away)"
+                                         for a in sorted(watch.lost))
         if why:
             return f"before the start: {why}"
         if board.refusals:

@@ -386,3 +386,16 @@ def test_survivors_replan_when_a_uav_agent_is_killed(tmp_path):
     # both survivors built the same new plan
     plans = [json.loads((out / "agents" / a / "plan-2.json").read_text()) for a in ("uav1", "ugv1")]
     assert plans[0]["agents"] == plans[1]["agents"] and plans[0]["bricks"] == plans[1]["bricks"]
+
+
+def test_flying_agent_and_distributed_demo_refuse_bad_input(tmp_path):
+    mission = MISSIONS / "paper_mission1.yaml"
+    p = mortar("agent", str(mission), "--agent", str(AGENTS / "uav1.yaml"), "--clock-rate", "0",
+               "--lease-ms", "-5", "-o", str(tmp_path))
+    _out, err = p.communicate(timeout=30)
+    assert p.returncode == 1 and "Traceback" not in err
+    assert "--clock-rate: must be positive, got 0" in err and "--lease-ms: must be positive" in err
+    assert not list(tmp_path.iterdir())                      # nothing half-written
+    p = mortar("demo", "--distributed", "--model", "zones", "-o", str(tmp_path / "d"))
+    out, err = p.communicate(timeout=30)
+    assert p.returncode == 2 and "--model not available with --distributed" in err
