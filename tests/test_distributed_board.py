@@ -175,3 +175,91 @@ def test_the_claim_order_comes_from_the_plan(tmp_path):
     assert [c.start_s for c in table] == sorted(c.start_s for c in table)
     # the same table in another process (another dict order of the configs)
     assert claim_table(plan, dict(reversed(list(configs.items())))) == table
+
+
+# ---------------------------------------------------------------- the same over Zenoh links
+def test_claims_over_zenoh_links_with_injected_loss_and_delay():
+    """Three NetBoards on real Zenoh sessions (loopback), each sending through a test-only
+    wrapper that drops 30 % of its messages and delays a third of the rest by up to 0.3 s:
+    no two overlapping claims held at once, all granted, the same releases everywhere."""
+    import threading
+    import time
+
+    pytest.importorskip("zenoh")
+    from transport.zenoh_transport import (ZenohSettings, ZenohTransport, open_session,
+                                           unused_tcp_port)
+
+    class Lossy(ZenohTransport):
+        def __init__(self, *args, seed=0, **kw):
+            super().__init__(*args, **kw)
+            self.rng = random.Random(seed)
+            self.lock = threading.Lock()
+            self.dropped = 0
+            self.timers: list[threading.Timer] = []
+
+        def _put(self, key, message, to, retry):
+            with self.lock:
+                r, wait = self.rng.random(), self.rng.uniform(0.0, 0.3)
+            if r < 0.3:
+                self.dropped += 1
+                return
+            if r < 0.55:
+                timer = threading.Timer(wait, self._late, (key, message, to, retry))
+                self.timers.append(timer)
+                timer.start()
+                return
+            super()._put(key, message, to, retry)
+
+        def _late(self, *args):
+            if self._publisher is not None:          # not after close
+                ZenohTransport._put(self, *args)
+
+        def close(self):
+            for timer in self.timers:
+                timer.cancel()
+            for timer in self.timers:
+                timer.join()
+            super().close()
+
+    ports = [unused_tcp_port() for _ in TEAM]
+    sessions = [open_session(ZenohSettings(listen=(f"tcp/127.0.0.1:{ports[k]}",),
+                                           connect=tuple(f"tcp/127.0.0.1:{p}" for p in ports[:k])))
+                for k in range(3)]
+    rng = random.Random(5)
+    claims = claims_in_a_row(12, rng)
+    block = blockers(claims, 2.0)
+    transports = {a: Lossy(sessions[k], "board-test", a, TEAM, "board", seed=k)
+                  for k, a in enumerate(TEAM)}
+    try:
+        time.sleep(1.0)                                 # the sessions connect
+        boards = {a: NetBoard(a, TEAM, transports[a], claims) for a in TEAM}
+        todo = {a: [c for c in claims if c.agent == a] for a in TEAM}
+        hold_until: dict[str, float] = {}
+        overlaps = 0
+        end = time.monotonic() + 60
+        while time.monotonic() < end:
+            now = time.monotonic()
+            for a, board in boards.items():
+                board.poll()
+                if a in hold_until:
+                    if now >= hold_until[a]:
+                        board.free(a)
+                        del hold_until[a]
+                        todo[a].pop(0)
+                elif todo[a] and board.claim(a, todo[a][0].xy, todo[a][0].brick):
+                    hold_until[a] = now + rng.uniform(0.02, 0.2)
+            held = [k for b in boards.values() for k in b.holding()]
+            overlaps += sum(1 for k in held for j in held if j in block[k])
+            if not any(todo.values()) and all(len(b.released) == len(claims)
+                                              for b in boards.values()):
+                break
+            time.sleep(0.01)
+        assert overlaps == 0
+        assert not any(todo.values())
+        assert all(b.released == set(range(len(claims))) for b in boards.values())
+        assert sum(t.dropped for t in transports.values()) > 0
+    finally:
+        for t in transports.values():
+            t.close()
+        for s in sessions:
+            s.close()
