@@ -353,7 +353,12 @@ def flights(kill_runs: int, speedup: float, seed0: int = 1) -> list[FlightRow]:
             rng = random.Random(seed0 + k)
             victim = rng.choice(uavs)
             at = round(rng.uniform(0.1, 0.8) * flight_wall, 1)
-            rows.append(_flight(k, seed0 + k, speedup, (victim, at), Path(tmp)))
+            try:
+                rows.append(_flight(k, seed0 + k, speedup, (victim, at), Path(tmp)))
+            except Exception as exc:  # noqa: BLE001 - a broken run is a row, not the end
+                print(f"kill run {k} broke: {exc}", file=sys.stderr)
+                rows.append(FlightRow(k, seed0 + k, victim, at, -1, False, 0, 0, 0, math.nan,
+                                      math.nan, math.nan, 0, 0, f"broke: {exc}"[:80], 0.0))
             print(f"kill run {k}: {victim} at {at} s: exit {rows[-1].exit}", file=sys.stderr)
     return rows
 

@@ -249,7 +249,6 @@ def _versions(plan, agents_dir: Path, results: dict) -> tuple[list, list]:
     """Every plan version with its take-over time, and the re-plans, from the survivor
     that flew the most versions (all survivors built the same ones)."""
     from executive.replan import Replan
-    from planner.plan import read_plan
 
     best = max(results.items(), key=lambda kv: len(kv[1].get("replans") or []), default=None)
     if best is None or not best[1].get("replans"):
@@ -264,8 +263,23 @@ def _versions(plan, agents_dir: Path, results: dict) -> tuple[list, list]:
         path = agents_dir / a / f"plan-{rp.version}.json"
         if not rp.error and path.exists():
             t = times[len(versions)] if len(versions) < len(times) else rp.t_s
-            versions.append((t, read_plan(path)))
+            versions.append((t, _read_version(path)))
     return versions, replans
+
+
+def _read_version(path: Path):
+    """A re-planned version an agent wrote.  The plan reader refuses the pile index -1
+    that build_plan gives a brick carried at the re-plan (no pick left); everything else
+    it says is an error."""
+    from planner.fields import InputError
+    from planner.plan import parse_plan
+
+    problems: list = []
+    plan = parse_plan(json.loads(path.read_text(encoding="utf-8")), problems, str(path))
+    serious = [p for p in problems if not p.path.endswith("pile_index")]
+    if plan is None or serious:
+        raise InputError(serious or problems)
+    return plan
 
 
 def run_demo_distributed(mission_path: str | None, out_dir: Path, speedup: float = 5.0,
