@@ -335,7 +335,10 @@ class _Wall:
 FLIGHT_MISSION = ROOT / "configs" / "missions" / "paper_mission2.yaml"
 
 
-def flights(kill_runs: int, speedup: float, seed0: int = 1) -> list[FlightRow]:
+def flights(kill_runs: int, speedup: float, seed0: int = 1, each=lambda rows: None
+            ) -> list[FlightRow]:
+    """The clean run, then the kill runs; `each(rows)` after every run (partial results
+    are kept if the campaign is stopped)."""
     import random
 
     from planner.mission import load_mission
@@ -349,6 +352,7 @@ def flights(kill_runs: int, speedup: float, seed0: int = 1) -> list[FlightRow]:
     with tempfile.TemporaryDirectory() as tmp:
         rows.append(_flight(-1, 0, speedup, None, Path(tmp)))
         print(f"clean run: exit {rows[-1].exit}", file=sys.stderr)
+        each(rows)
         for k in range(kill_runs):
             rng = random.Random(seed0 + k)
             victim = rng.choice(uavs)
@@ -360,6 +364,7 @@ def flights(kill_runs: int, speedup: float, seed0: int = 1) -> list[FlightRow]:
                 rows.append(FlightRow(k, seed0 + k, victim, at, -1, False, 0, 0, 0, math.nan,
                                       math.nan, math.nan, 0, 0, f"broke: {exc}"[:80], 0.0))
             print(f"kill run {k}: {victim} at {at} s: exit {rows[-1].exit}", file=sys.stderr)
+            each(rows)
     return rows
 
 
@@ -416,11 +421,15 @@ def render_flights(rows: list[FlightRow], speedup: float, command: str) -> str:
 
 def main_flights(kill_runs: int, speedup: float, csv_path: str | Path, out: str | None,
                  command: str) -> int:
-    rows = flights(kill_runs, speedup)
-    report.write_csv(rows, csv_path)
-    body = render_flights(rows, speedup, command)
-    print(body)
+    def save(rows: list[FlightRow]) -> str:
+        report.write_csv(rows, csv_path)
+        body = render_flights(rows, speedup, command)
+        if out:
+            report.update_section("distributed-flight", body, out)
+        return body
+
+    rows = flights(kill_runs, speedup, each=save)
+    print(save(rows))
     if out:
-        report.update_section("distributed-flight", body, out)
         print(f"rewrote the distributed-flight section of {out}", file=sys.stderr)
     return 0 if all(r.wall_ok for r in rows) else 1
