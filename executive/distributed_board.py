@@ -142,6 +142,7 @@ class NetBoard(Board):
         self.events_of: dict[str, list[BoardEvent]] = {p: [] for p in self.peers_}
         self.cut: set[str] = set()                      # peers whose events are no longer taken
         self.stats = {"events": 0, "applied": 0, "duplicates": 0, "resent": 0, "beats": 0}
+        self.holding_joint = lambda: False      # set by the flight: my vehicle holds a joint brick
         transport.register(me, self._receive)
 
     # ------------------------------------------------------------------ publishing
@@ -279,6 +280,14 @@ class NetBoard(Board):
 
     def holding(self) -> set[int]:
         return set(self.held)
+
+    def in_the_way(self, agent: str, xy, brick: str | None) -> list[tuple]:
+        """As in process, except that a vehicle holding a joint brick never makes way on
+        its own (it would pull the brick out of its partner's grip while they hover for a
+        re-plan)."""
+        if self.holding_joint():
+            return []
+        return super().in_the_way(agent, xy, brick)
 
     # ------------------------------------------------------------------ the network
     def poll(self) -> int:

@@ -268,18 +268,16 @@ def _versions(plan, agents_dir: Path, results: dict) -> tuple[list, list]:
 
 
 def _read_version(path: Path):
-    """A re-planned version an agent wrote.  The plan reader refuses the pile index -1
-    that build_plan gives a brick carried at the re-plan (no pick left); everything else
-    it says is an error."""
-    from planner.fields import InputError
-    from planner.plan import parse_plan
+    """A re-planned version an agent wrote, for the summary.  The plan reader refuses the
+    pile index -1 that build_plan gives a brick carried at the re-plan (it has no pick
+    left); the summary uses only the actions, so such a brick is read with index 0."""
+    from planner.plan import plan_from_dict
 
-    problems: list = []
-    plan = parse_plan(json.loads(path.read_text(encoding="utf-8")), problems, str(path))
-    serious = [p for p in problems if not p.path.endswith("pile_index")]
-    if plan is None or serious:
-        raise InputError(serious or problems)
-    return plan
+    d = json.loads(path.read_text(encoding="utf-8"))
+    for brick in (d.get("bricks") or {}).values():
+        if isinstance(brick, dict) and brick.get("pile_index") == -1:
+            brick["pile_index"] = 0
+    return plan_from_dict(d, str(path))
 
 
 def run_demo_distributed(mission_path: str | None, out_dir: Path, speedup: float = 5.0,

@@ -184,6 +184,9 @@ def fly_agent(mission, plan: Plan, me: str, configs: dict, session, liveness, mi
         executive = Executive(plan, configs, links, clock, log, heights_of(mission), say,
                               runner_factory=only(me))
         executive.ctx.board = board
+        runner = executive.runners[0]
+        board.holding_joint = lambda: bool(getattr(runner, "carrying", None)) and len(
+            executive.plan.bricks.get(runner.carrying, {}).get("agents", ())) > 1
         executive.ctx.fence = fence
         executive.on_loop = watch
         recoverer = None
