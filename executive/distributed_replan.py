@@ -25,6 +25,7 @@ The executive ends once every robot still up has said `idle` for the current ver
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 from dataclasses import dataclass
@@ -77,6 +78,58 @@ def agreed_state(mission, plan, version: int, halts: dict[str, dict], finished: 
                         {c: tuple(v) for c, v in taken.items()}, {})
 
 
+def lost_obstacles(halts: dict[str, dict]) -> list[tuple[str, tuple[float, float]]]:
+    """Where the lost vehicles were last seen, by any survivor (all of it: conservative,
+    and the same list in every process)."""
+    seen = set()
+    for h in halts.values():
+        for agent, pos in (h.get("lost_pos") or {}).items():
+            if pos:
+                seen.add((agent, (round(pos[0], 3), round(pos[1], 3))))
+    return sorted(seen)
+
+
+def around_obstacles(mission, state: MissionState, problem, obstacles, radius_m: float):
+    """A lost vehicle keeps its place (its failsafe holds or lands it there): the pile
+    positions within the claim radius of it count as taken (the planner picks others or
+    drops the highest bricks), and bricks whose slot lies within it are out of reach, with
+    what rests on them.  Returns (state, problem, dropped)."""
+    from dataclasses import replace
+
+    from planner.wall import pile_positions, pile_size
+
+    def near(xy) -> str:
+        for agent, o in obstacles:
+            if math.dist(xy[:2], o) < radius_m:
+                return f"{agent} (lost) stays at ({o[0]:.1f}, {o[1]:.1f})"
+        return ""
+    if not obstacles:
+        return state, problem, {}
+    taken = {c: set(v) for c, v in state.pile_taken.items()}
+    for colour in mission.piles:
+        for k, p in enumerate(pile_positions(mission, colour, pile_size(mission, colour))):
+            if near(p):
+                taken.setdefault(colour, set()).add(k)
+    state = replace(state, pile_taken={c: tuple(sorted(v)) for c, v in taken.items()})
+    carried = {a.carrying for a in state.agents if a.carrying}
+    dropped: dict[str, str] = {}
+    ids = {b.id for b in problem.bricks}
+    for b in sorted(problem.bricks, key=lambda x: x.geometry.layer if x.geometry else 0):
+        if b.id in carried or b.geometry is None:
+            continue
+        why = near(b.geometry.centre)
+        if why:
+            dropped[b.id] = f"its slot is next to where {why}"
+        elif any(s in dropped for s in b.geometry.supports):
+            dropped[b.id] = f"rests on {', '.join(x for x in b.geometry.supports if x in dropped)}"\
+                            ", which will not be there"
+    keep = tuple(b for b in problem.bricks if b.id not in dropped)
+    ids = {b.id for b in keep}
+    problem = replace(problem, bricks=keep, precedences=tuple(
+        p for p in problem.precedences if p.frm[0] in ids and p.to[0] in ids))
+    return state, problem, dropped
+
+
 class NetRecoverer:
     def __init__(self, executive, board, watch, ctx: ReplanContext):
         self.ex, self.board, self.watch, self.ctx = executive, board, watch, ctx
@@ -93,6 +146,7 @@ class NetRecoverer:
         self._thread: threading.Thread | None = None
         self._result: tuple | None = None
         self.timings: list[dict] = []      # per re-plan: detection, agreement, planning (wall)
+        self.obstacles: list = []          # (lost agent, xy) where it stays
 
     @property
     def runner(self):
@@ -180,7 +234,8 @@ class NetRecoverer:
         data = {"t": round(t, 6), "pos": None if pos is None else [round(v, 4) for v in pos],
                 "carrying": None if r.done else carried_brick(r, self.ex.plan, board.finished,
                                                               placed),
-                "relay": {a: board.relay_of(a) for a in sorted(self.out)}}
+                "relay": {a: board.relay_of(a) for a in sorted(self.out)},
+                "lost_pos": {a: board.positions.get(a) for a in sorted(self.out)}}
         board.halt(t, data)
         self.timings[-1]["halt_unix"] = time.time()
         self.deadline = time.monotonic() + AGREE_S
@@ -206,6 +261,7 @@ class NetRecoverer:
         self.pile_taken |= picked_positions(self.ex.plan, board.finished)
         self.state = agreed_state(self.ctx.mission, self.ex.plan, self.version, agreed,
                                   board.finished, self.pile_taken, self.out)
+        self.obstacles = lost_obstacles(agreed)
         self.current = Replan(self.version + 1, self.state.t_s,
                               ", ".join(dict.fromkeys(self.reasons)))
         self.timings[-1]["agreed_unix"] = time.time()
@@ -225,6 +281,8 @@ class NetRecoverer:
         from planner.check import check_plan
         from planner.gpgp.network import NetParams, plan_agent, slot
         from planner.plan import build_plan
+        from dataclasses import replace
+
         from planner.state import restrict
         from transport.zenoh_transport import ZenohTransport
 
@@ -232,10 +290,17 @@ class NetRecoverer:
         started = time.perf_counter()
         transport = None
         try:
+            state, _p, _d = around_obstacles(c.mission, state, c.problem, self.obstacles,
+                                             self.board.claim_radius_m)
+            self.state = state
             r = restrict(c.problem, state, c.mission)
+            state, problem, blocked = around_obstacles(c.mission, state, r.problem,
+                                                       self.obstacles, self.board.claim_radius_m)
+            r = replace(r, problem=problem, dropped={**r.dropped, **blocked})
             solver = {"name": "gpgp", "variant": c.variant, "seed": c.seed,
                       "from_state": {"t_s": state.t_s, "plan_version": state.plan_version + 1,
-                                     "placed": list(r.placed), "dropped": dict(r.dropped)}}
+                                     "placed": list(r.placed), "dropped": dict(r.dropped),
+                                     "obstacles": [[a, list(o)] for a, o in self.obstacles]}}
             if not r.problem.bricks:
                 plan = build_plan(c.mission, r.problem, {}, {**solver, "note":
                                   "nothing left to plan"}, 0.0, state)
@@ -248,7 +313,10 @@ class NetRecoverer:
                                  c.variant, c.seed, NetParams(join_s=5.0, retry_s=0.5,
                                                               timeout_s=10.0, linger_s=2.0))
                 plan = team_plan(c.mission, r.problem, out, solver, state)
-            problems = check_plan(c.mission, plan, state)
+            # the checker knows restrict()'s drops, not the bricks next to a lost vehicle
+            problems = [v for v in check_plan(c.mission, plan, state)
+                        if not any(v.startswith(f"brick {b} (") and v.endswith("never placed")
+                                   for b in blocked)]
             if problems:
                 raise RuntimeError(f"the new plan violates the model: {problems[0]}")
             self._result = (plan, "", time.perf_counter() - started)
