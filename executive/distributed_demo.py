@@ -250,7 +250,10 @@ def _versions(plan, agents_dir: Path, results: dict) -> tuple[list, list]:
     that flew the most versions (all survivors built the same ones)."""
     from executive.replan import Replan
 
-    best = max(results.items(), key=lambda kv: len(kv[1].get("replans") or []), default=None)
+    def written(kv) -> int:
+        return sum(1 for d in kv[1].get("replans") or []
+                   if (agents_dir / kv[0] / f"plan-{d['version']}.json").exists())
+    best = max(results.items(), key=written, default=None)
     if best is None or not best[1].get("replans"):
         return [(0.0, plan)], []
     a, r = best

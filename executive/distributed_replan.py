@@ -110,7 +110,16 @@ def around_obstacles(mission, state: MissionState, problem, obstacles, radius_m:
         for k, p in enumerate(pile_positions(mission, colour, pile_size(mission, colour))):
             if near(p):
                 taken.setdefault(colour, set()).add(k)
-    state = replace(state, pile_taken={c: tuple(sorted(v)) for c, v in taken.items()})
+    # a survivor holding a brick whose slot is blocked can place it nowhere: it is out
+    # (it flies home with it) and the brick with it
+    agents = []
+    for a in state.agents:
+        geometry = next((b.geometry for b in problem.bricks if b.id == a.carrying), None)
+        why = near(geometry.centre) if a.carrying and geometry is not None else ""
+        agents.append(replace(a, available=False, carrying=None, reason=(
+            f"holds {a.carrying}, whose slot is next to where {why}")) if why else a)
+    state = replace(state, agents=tuple(agents),
+                    pile_taken={c: tuple(sorted(v)) for c, v in taken.items()})
     carried = {a.carrying for a in state.agents if a.carrying}
     dropped: dict[str, str] = {}
     ids = {b.id for b in problem.bricks}
@@ -301,7 +310,11 @@ class NetRecoverer:
                       "from_state": {"t_s": state.t_s, "plan_version": state.plan_version + 1,
                                      "placed": list(r.placed), "dropped": dict(r.dropped),
                                      "obstacles": [[a, list(o)] for a, o in self.obstacles]}}
-            if not r.problem.bricks:
+            if self.me not in {a.id for a in r.problem.agents}:     # out of the new plan
+                why = next((a.reason for a in state.agents if a.id == self.me), "")
+                plan = build_plan(c.mission, replace(r.problem, bricks=(), precedences=()),
+                                  {}, {**solver, "excluded": why}, 0.0, state)
+            elif not r.problem.bricks:
                 plan = build_plan(c.mission, r.problem, {}, {**solver, "note":
                                   "nothing left to plan"}, 0.0, state)
             else:
@@ -314,7 +327,8 @@ class NetRecoverer:
                                                               timeout_s=10.0, linger_s=2.0))
                 plan = team_plan(c.mission, r.problem, out, solver, state)
             # the checker knows restrict()'s drops, not the bricks next to a lost vehicle
-            problems = [v for v in check_plan(c.mission, plan, state)
+            problems = [] if plan.solver.get("excluded") else [
+                v for v in check_plan(c.mission, plan, state)
                         if not any(v.startswith(f"brick {b} (") and v.endswith("never placed")
                                    for b in blocked)]
             if problems:
@@ -362,7 +376,10 @@ class NetRecoverer:
         board.new_version(rp.version, claim_table(plan, self.ctx.configs))
         ex.plan = plan
         self.versions.append((t, plan))
-        write_plan(plan, Path(self.ctx.out_dir) / f"plan-{rp.version}.json")
+        if not plan.solver.get("excluded"):          # my empty view is not the team's plan
+            write_plan(plan, Path(self.ctx.out_dir) / f"plan-{rp.version}.json")
+        else:
+            self.ctx.say(f"{self.me}: out of the new plan: {plan.solver['excluded']}")
         ex.log.add(t, "", "", "replan", None, rp.line())
         self.ctx.say(f"{self.me}: re-plan " + rp.line())
         r = self.runner
