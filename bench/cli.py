@@ -102,6 +102,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="instead: demo --distributed on paper_mission2 once, then --kills runs "
                         "with one UAV's agent killed at a random time")
     d.add_argument("--speedup", type=float, default=4.0, help="with --flight (default 4)")
+    d.add_argument("--no-clean", action="store_true",
+                   help="with --flight: only the kill runs (no run without a kill)")
     d.add_argument("--csv", default=None, metavar="PATH",
                    help="per-run CSV (default bench/results/distributed.csv)")
     d.add_argument("--out", default=None, metavar="MD",
@@ -268,7 +270,8 @@ def cmd_distributed(args: argparse.Namespace) -> int:
             raise InputError([Problem(flag, f"must be at least 1, got {value}")])
     if args.flight:
         return distributed.main_flights(args.kills, args.speedup, args.csv or
-                                        distributed.FLIGHT_CSV, args.out, _command())
+                                        distributed.FLIGHT_CSV, args.out, _command(),
+                                        clean=not args.no_clean)
     return distributed.main(runs=args.runs, kills=args.kills,
                             csv_path=args.csv or distributed.DEFAULT_CSV, out=args.out,
                             command=_command())

@@ -335,8 +335,8 @@ class _Wall:
 FLIGHT_MISSION = ROOT / "configs" / "missions" / "paper_mission2.yaml"
 
 
-def flights(kill_runs: int, speedup: float, seed0: int = 1, each=lambda rows: None
-            ) -> list[FlightRow]:
+def flights(kill_runs: int, speedup: float, seed0: int = 1, each=lambda rows: None,
+            clean: bool = True) -> list[FlightRow]:
     """The clean run, then the kill runs; `each(rows)` after every run (partial results
     are kept if the campaign is stopped)."""
     import random
@@ -350,9 +350,10 @@ def flights(kill_runs: int, speedup: float, seed0: int = 1, each=lambda rows: No
     uavs = sorted(a.id for a in mission.agents if a.type == "uav")
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
-        rows.append(_flight(-1, 0, speedup, None, Path(tmp)))
-        print(f"clean run: exit {rows[-1].exit}", file=sys.stderr)
-        each(rows)
+        if clean:
+            rows.append(_flight(-1, 0, speedup, None, Path(tmp)))
+            print(f"clean run: exit {rows[-1].exit}", file=sys.stderr)
+            each(rows)
         for k in range(kill_runs):
             rng = random.Random(seed0 + k)
             victim = rng.choice(uavs)
@@ -420,7 +421,7 @@ def render_flights(rows: list[FlightRow], speedup: float, command: str) -> str:
 
 
 def main_flights(kill_runs: int, speedup: float, csv_path: str | Path, out: str | None,
-                 command: str) -> int:
+                 command: str, clean: bool = True) -> int:
     def save(rows: list[FlightRow]) -> str:
         report.write_csv(rows, csv_path)
         body = render_flights(rows, speedup, command)
@@ -428,7 +429,7 @@ def main_flights(kill_runs: int, speedup: float, csv_path: str | Path, out: str 
             report.update_section("distributed-flight", body, out)
         return body
 
-    rows = flights(kill_runs, speedup, each=save)
+    rows = flights(kill_runs, speedup, each=save, clean=clean)
     print(save(rows))
     if out:
         print(f"rewrote the distributed-flight section of {out}", file=sys.stderr)

@@ -194,6 +194,21 @@ class NetBoard(Board):
         self._requested = set()
         self.claims.clear()
         self.requests.clear()
+        # my claims whose action was done under an earlier version (a carried brick's GP,
+        # a GW flown before the re-plan): no claim() will come for them, so they are
+        # released now if their hold is over too (PU / PD done), else held until my next
+        # free() — otherwise a later claim would wait for their release for ever
+        for c in self.claim_list:
+            if c.agent != self.me or c.action not in self.finished:
+                continue
+            end = c.action.replace("/GP/", "/PU/").replace("/GW/", "/PD/")
+            if end in self.finished:
+                self.released.add(c.index)
+                self._emit("release", index=c.index, version=self.version)
+            else:
+                self.held.add(c.index)
+                self.claims[self.me] = (c.xy, c.brick)
+                self._emit("grant", index=c.index, xy=c.xy, key=c.brick, version=self.version)
 
     def bye(self, detail: str) -> None:
         self.byes[self.me] = detail
