@@ -191,7 +191,11 @@ class NetRecoverer:
         if self.phase == "run":
             return self._run(t)
         if self.phase == "drain":
-            if self.runner.hovering or self.runner.done:
+            r = self.runner
+            if not (r.hovering or r.done) and self.me in self.board.requests:
+                r.hold_now()          # waiting for airspace: it may never come (the lost
+                #                       vehicle may stand in it); give the action up
+            if r.hovering or r.done:
                 self._halt(t)
             return None
         if self.phase == "agree":
@@ -231,7 +235,7 @@ class NetRecoverer:
         if r.done or r.hovering:
             return
         partners = set(r.current.partners) if r.current else set()
-        if r.current is None or partners & set(self.out):
+        if r.current is None or partners & set(self.out) or self.me in self.board.requests:
             r.hold_now()
         else:
             r.hold_after = True
