@@ -325,3 +325,77 @@ def test_tls_with_user_password_on_loopback(tmp_path):
                           text=True)
     assert done.returncode == 0, done.stderr
     same_plan(json.loads(plan.read_text()), plan_in_process(mission, tmp_path / "local.json"))
+
+
+# ---------------------------------------------------------------- flying, one process each
+def test_demo_distributed_builds_paper_mission1(tmp_path):
+    """Three agent processes plan over Zenoh and fly their own schedules against the mock
+    (the joint orange brick included): one log, one summary, the wall right, each process's
+    CPU reported."""
+    out = tmp_path / "demo"
+    p = mortar("demo", str(MISSIONS / "paper_mission1.yaml"), "--distributed", "-o", str(out),
+               "--speedup", "3", "--quiet")
+    stdout, stderr = p.communicate(timeout=600)
+    assert p.returncode == 0, stdout[-3000:] + stderr[-2000:]
+    assert "demo OK: the wall is right" in stdout and "bricks placed: 11/11" in stdout
+    for a in ("uav1", "uav2", "ugv1"):
+        assert f"process {a}: exit 0, CPU " in stdout
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["ok"] and summary["wall"]["ok"]
+    assert 0.9 <= summary["executed_makespan_ratio"] <= 1.15
+    procs = summary["processes"]
+    assert set(procs) == {"uav1", "uav2", "ugv1"}
+    assert all(v["exit"] == 0 and v["cpu_s"] > 0 for v in procs.values())
+    records = [json.loads(line) for line in (out / "execution.jsonl").read_text().splitlines()]
+    assert {r["agent"] for r in records} >= {"uav1", "uav2"}
+    assert [r["t"] for r in records] == sorted(r["t"] for r in records)
+    joint = [r for r in records if r["event"] == "grab" and r["detail"] == "B1.3"]
+    assert {r["agent"] for r in joint} == {"uav1", "uav2"}     # the joint carry, two processes
+    plan = json.loads((out / "plan.json").read_text())
+    assert plan["solver"]["transport"] == "zenoh" and plan["solver"]["processes"] == 3
+
+
+def test_survivors_replan_when_a_uav_agent_is_killed(tmp_path):
+    """kill -9 of uav2's agent mid-flight: the survivors see its token go within 3 s,
+    agree on one state, re-plan over Zenoh and build all that is left within their reach;
+    the demo says the wall is the best the loss allowed (exit 3)."""
+    from executive.distributed_demo import run_demo_distributed
+    from sitl_mock.realism import Realism
+
+    out = tmp_path / "kill"
+    lines: list[str] = []
+    code = run_demo_distributed(str(MISSIONS / "paper_mission1.yaml"), out, 3.0, None, False,
+                                lines.append, Realism(), None, ("uav2", 30.0))
+    text = "\n".join(lines)
+    assert code in (0, 3), text[-4000:]
+    summary = json.loads((out / "summary.json").read_text())
+    procs = summary["processes"]
+    assert procs["uav2"]["exit"] == -9 and procs["uav2"]["killed_unix"]
+    for a in ("uav1", "ugv1"):
+        assert procs[a]["exit"] == 0, text[-3000:]
+        seen = [x for x in procs[a]["lost_seen"] if x["agent"] == "uav2"]
+        assert seen and 0 <= seen[0]["seen_unix"] - procs["uav2"]["killed_unix"] <= 3.0
+    assert summary["out"] == {"uav2": "lost: its liveliness token went away"}
+    (rp,) = summary["replans"]
+    assert rp["version"] == 2 and not rp["error"] and "uav2 lost" in rp["reason"]
+    wall = summary["wall"]
+    placed = [s["id"] for s in wall["slots"] if s["placed"]]
+    assert len(placed) == rp["placed"] + rp["to_build"]       # all the survivors could
+    assert not wall["extra"]                                   # nothing placed twice
+    assert all(s["error_m"] <= 0.05 for s in wall["slots"] if s["placed"])
+    # both survivors built the same new plan
+    plans = [json.loads((out / "agents" / a / "plan-2.json").read_text()) for a in ("uav1", "ugv1")]
+    assert plans[0]["agents"] == plans[1]["agents"] and plans[0]["bricks"] == plans[1]["bricks"]
+
+
+def test_flying_agent_and_distributed_demo_refuse_bad_input(tmp_path):
+    mission = MISSIONS / "paper_mission1.yaml"
+    p = mortar("agent", str(mission), "--agent", str(AGENTS / "uav1.yaml"), "--clock-rate", "0",
+               "--lease-ms", "-5", "-o", str(tmp_path))
+    _out, err = p.communicate(timeout=30)
+    assert p.returncode == 1 and "Traceback" not in err
+    assert "--clock-rate: must be positive, got 0" in err and "--lease-ms: must be positive" in err
+    assert not list(tmp_path.iterdir())                      # nothing half-written
+    p = mortar("demo", "--distributed", "--model", "zones", "-o", str(tmp_path / "d"))
+    out, err = p.communicate(timeout=30)
+    assert p.returncode == 2 and "--model not available with --distributed" in err
