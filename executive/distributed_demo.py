@@ -271,15 +271,11 @@ def _versions(plan, agents_dir: Path, results: dict) -> tuple[list, list]:
 
 
 def _read_version(path: Path):
-    """A re-planned version an agent wrote, for the summary.  The plan reader refuses the
-    pile index -1 that build_plan gives a brick carried at the re-plan (it has no pick
-    left); the summary uses only the actions, so such a brick is read with index 0."""
+    """A re-planned version an agent wrote, for the summary (a brick carried at the
+    re-plan has pile index -1: no pick left)."""
     from planner.plan import plan_from_dict
 
     d = json.loads(path.read_text(encoding="utf-8"))
-    for brick in (d.get("bricks") or {}).values():
-        if isinstance(brick, dict) and brick.get("pile_index") == -1:
-            brick["pile_index"] = 0
     return plan_from_dict(d, str(path))
 
 

@@ -283,7 +283,8 @@ def _read_bricks(r: Reader) -> dict[str, dict[str, Any]]:
             b.error("colour", f"unknown colour '{colour}' (expected one of: "
                               f"{', '.join(COLOURS)})")
         entry = {"colour": colour, "agents": list(b.strings("agents", required=True)),
-                 "pile_index": b.integer("pile_index", 0, minimum=0),
+                 # -1: carried when this plan version began (a re-plan): no pick left
+                 "pile_index": b.integer("pile_index", 0, minimum=-1),
                  "pick": list(b.vector("pick", 3, required=True)),
                  "slot": list(b.vector("slot", 3, required=True)),
                  "yaw_deg": b.number("yaw_deg", 0.0, minimum=-MAX_YAW_DEG,

@@ -255,3 +255,14 @@ def test_checker_refuses_a_brick_on_a_support_that_is_neither_there_nor_planned(
     # the same plan judged as if B1.1 were not on the wall: B2.1 would rest on nothing
     problems = check_plan(m1, plan, state(m1, placed=("B1.2", "B1.3", "B1.4")))
     assert "brick B2.1: rests on B1.1, which is neither on the wall nor planned" in problems
+
+
+def test_a_replanned_version_with_a_carried_brick_reads_back(tmp_path, m1):
+    from planner.plan import read_plan, write_plan
+
+    st = state(m1, placed=("B1.1",), carrying={"uav1": "B1.2"})
+    plan, _ = plan_mission(m1, "gpgp", SolveOptions(), state=st)
+    assert plan.bricks["B1.2"]["pile_index"] == -1          # no pick left for it
+    write_plan(plan, tmp_path / "plan-2.json")
+    again = read_plan(tmp_path / "plan-2.json")
+    assert again.bricks["B1.2"]["pile_index"] == -1 and check_plan(m1, again, st) == []
