@@ -205,9 +205,15 @@ def read_rows(path: Path) -> list[RunRow]:
     return rows
 
 
-def render(rows: list[RunRow], command: str) -> str:
-    """The faults section from stored runs (fault-free baselines are the 'none' rows)."""
-    base = {r.mission: r.makespan_s for r in rows if r.kind == "none" and r.makespan_s}
+def render(rows: list[RunRow], command: str, rendered: bool = False) -> str:
+    """The faults section from stored runs (fault-free baselines are the 'none' rows);
+    `rendered`: the command rebuilt the table from stored CSVs, it ran nothing."""
+    bases: dict[str, list[float]] = {}
+    for r in rows:
+        if r.kind == "none" and r.makespan_s:
+            bases.setdefault(r.mission, []).append(r.makespan_s)
+    # a campaign split over processes flew the fault-free run once in each: their mean
+    base = {m: sum(v) / len(v) for m, v in bases.items()}
     runs = [r for r in rows if r.kind != "none"]
     seeds = sorted({r.seed for r in runs})
     per = {}
@@ -215,7 +221,9 @@ def render(rows: list[RunRow], command: str) -> str:
         per[(r.mission, r.kind)] = per.get((r.mission, r.kind), 0) + 1
     counts = sorted(set(per.values()))
     failed = [r for r in runs if r.failure]
-    lines = [f"Measured with `{command}` ({'/'.join(map(str, counts))} seeded run(s) per fault "
+    how = (f"Rebuilt by `{command}` from the stored per-run CSVs" if rendered
+           else f"Measured with `{command}`")
+    lines = [f"{how} ({'/'.join(map(str, counts))} seeded run(s) per fault "
              f"kind and mission, seeds {seeds[0] if seeds else 0}..{seeds[-1] if seeds else 0}; "
              "fault-free makespans "
              + ", ".join(f"{m} {v:.1f} s" for m, v in sorted(base.items())) + ").", "",
@@ -262,7 +270,7 @@ def main(runs: int = 2, speedup: float = 20.0, kinds: list[str] | None = None,
     rebuild the table from stored CSVs (campaigns run in several processes)."""
     if render_from:
         rows = [r for f in render_from for r in read_rows(Path(f))]
-        body = render(rows, command)
+        body = render(rows, command, rendered=True)
         say(body)
         if out:
             update_section("faults", body, out)
