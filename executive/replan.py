@@ -436,8 +436,11 @@ class Recoverer:
         ex.say("re-plan " + rp.line())
         for b, why in sorted(rp.dropped.items()):
             ex.say(f"  out of reach: {b}: {why}")
+        held = {a.id: a.carrying for a in self.state.agents}
         for x in ex.runners:
             if not x.out:
+                if hasattr(x, "carrying"):     # what it holds now is what the state says:
+                    x.carrying = held.get(x.id)  # a brick lost meanwhile is not held twice
                 if x.done:
                     x._prepared = False        # it finished (landed / holding): start again
                 x.new_plan(plan.agents.get(x.id, {}).get("actions", []))

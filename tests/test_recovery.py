@@ -234,6 +234,24 @@ def test_a_brick_lost_without_a_spare_leaves_a_slot_and_what_rests_on_it(mission
     no_vehicle_airborne(result)
 
 
+def test_a_joint_brick_lost_in_transit_is_lost_once_and_replaced_from_the_spare(tmp_path,
+                                                                               mission):
+    # the orange B1.3 falls in transit: both carriers notice; it is one lost brick, and
+    # the one orange spare replaces it (in the fault campaign, paper_mission1 mixture seed
+    # 0, the second carrier noticed only after the re-plan — a lost gripper report — and
+    # the stale "carrying" made it a second loss that used up the spare; the re-plan now
+    # resets what each runner holds to the state's)
+    m = with_spares(mission, orange=1)
+    result = fly_in_mock(m, plan_of(m), tmp_path, SPEEDUP, "px4", progress=False, say=quiet,
+                         faults=Faults(drop_at={"uav2": 85.0}), replan="gpgp")
+    s = result.summary
+    assert s.wall["debris"] and s.wall["debris"][0]["colour"] == "orange"
+    assert "B1.3" not in s.out_of_reach, s.out_of_reach
+    complete, right = wall_verdict(s)
+    assert complete and right, s.wall
+    no_vehicle_airborne(result)
+
+
 def test_a_uav_dying_leaves_the_survivors_to_build_what_they_can(mission, plan, tmp_path):
     # uav2 dies early: the orange B1.3 needs two UAVs, so it and all that rests on it go
     result = fly_in_mock(mission, plan, tmp_path, SPEEDUP, "px4", progress=False, say=quiet,
