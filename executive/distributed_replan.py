@@ -32,7 +32,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
-from executive.replan import Replan, carried_brick, changes, picked_positions, placed_bricks
+from executive.replan import (Replan, carried_brick, picked_positions, placed_bricks,
+                              take_over)
 from executive.runner import ActionFailed
 from planner.state import AgentState, MissionState
 
@@ -366,17 +367,8 @@ class NetRecoverer:
         from planner.plan import write_plan
 
         ex, board = self.ex, self.board
-        info = plan.solver.get("from_state", {})
-        rp.dropped = dict(info.get("dropped", {}))
-        rp.placed = len(info.get("placed", []))
-        rp.to_build = len(plan.bricks)
-        rp.moved = changes(ex.plan, plan)
+        take_over(rp, ex.plan, plan, board, self.state)
         self.replans.append(rp)
-        keep = set(placed_bricks(board.finished))
-        keep |= {a.carrying for a in self.state.agents if a.carrying}
-        for table in (board.finished, board.started):
-            for aid in [k for k in table if k.count("/") == 2 and k.split("/")[2] not in keep]:
-                del table[aid]
         board.new_version(rp.version, claim_table(plan, self.ctx.configs))
         ex.plan = plan
         self.versions.append((t, plan))

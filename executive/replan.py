@@ -129,6 +129,22 @@ def changes(old: Plan, new: Plan) -> list[str]:
     return out
 
 
+def take_over(rp: Replan, old: Plan, new: Plan, board, state: MissionState) -> None:
+    """A new plan version arrives: fill in what the re-plan changed, and forget the started
+    and finished actions of bricks that are neither on the wall nor carried (the new
+    version does them again)."""
+    info = new.solver.get("from_state", {})
+    rp.dropped = dict(info.get("dropped", {}))
+    rp.placed = len(info.get("placed", []))
+    rp.to_build = len(new.bricks)
+    rp.moved = changes(old, new)
+    keep = set(placed_bricks(board.finished))
+    keep |= {a.carrying for a in state.agents if a.carrying}
+    for table in (board.finished, board.started):
+        for aid in [k for k in table if k.count("/") == 2 and k.split("/")[2] not in keep]:
+            del table[aid]
+
+
 class Replanner:
     """Plans the rest of the mission from a state with one solver, on a worker thread."""
 
@@ -242,12 +258,7 @@ class Recoverer:
             self.recovered.append(f"{exc} [{exc.kind}] -> regain")
             r._program = r.regain()
             next(r._program)                       # (marks it regaining before the drain)
-            self.reasons.append(f"{r.id} {exc.kind}")
-            if self.phase == "planning":
-                self.dirty = True
-            self.phase = "planning" if self.phase == "planning" else "drain"
-            self._drain()
-            return None
+            return self._replan_for(r, exc.kind)
         d = decide(exc.kind, self.policy, len(self.replans), r.link.alive(),
                    exc.kind == "mode_lost" and not hovering, self.repeats.get(key, 1))
         if d.response == "safe_stop":
@@ -284,7 +295,11 @@ class Recoverer:
             board.positions.pop(r.id, None)
         else:
             r.hold_now()
-        self.reasons.append(f"{r.id} {exc.kind}")
+        return self._replan_for(r, exc.kind)
+
+    def _replan_for(self, r, kind: str) -> None:
+        """Ask for a re-plan (again, if one is under way) and drain the runners."""
+        self.reasons.append(f"{r.id} {kind}")
         if self.phase == "planning":
             self.dirty = True
         self.phase = "planning" if self.phase == "planning" else "drain"
@@ -413,17 +428,8 @@ class Recoverer:
     def _apply(self, plan: Plan, rp: Replan, t: float) -> None:
         ex = self.ex
         board = ex.ctx.board
-        info = plan.solver.get("from_state", {})
-        rp.dropped = dict(info.get("dropped", {}))
-        rp.placed = len(info.get("placed", []))
-        rp.to_build = len(plan.bricks)
-        rp.moved = changes(ex.plan, plan)
+        take_over(rp, ex.plan, plan, board, self.state)
         self.replans.append(rp)
-        keep = set(placed_bricks(board.finished))
-        keep |= {a.carrying for a in self.state.agents if a.carrying}
-        for table in (board.finished, board.started):
-            for aid in [k for k in table if k.count("/") == 2 and k.split("/")[2] not in keep]:
-                del table[aid]
         board.meetings.clear()
         board.claims.clear()
         board.requests.clear()
