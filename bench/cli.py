@@ -105,6 +105,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     d.add_argument("--speedup", type=float, default=4.0, help="with --flight (default 4)")
     d.add_argument("--no-clean", action="store_true",
                    help="with --flight: only the kill runs (no run without a kill)")
+    d.add_argument("--keep", action="store_true",
+                   help="with --flight: keep the runs already in the CSV and fly --kills more, "
+                        "seeded on from the last one kept")
     d.add_argument("--csv", default=None, metavar="PATH",
                    help="per-run CSV (default bench/results/distributed.csv)")
     d.add_argument("--out", default=None, metavar="MD",
@@ -281,7 +284,7 @@ def cmd_distributed(args: argparse.Namespace) -> int:
     if args.flight:
         return distributed.main_flights(args.kills, args.speedup, args.csv or
                                         distributed.FLIGHT_CSV, args.out, _command(),
-                                        clean=not args.no_clean)
+                                        clean=not args.no_clean, keep=args.keep)
     return distributed.main(runs=args.runs, kills=args.kills,
                             csv_path=args.csv or distributed.DEFAULT_CSV, out=args.out,
                             command=_command())

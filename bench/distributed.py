@@ -26,7 +26,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 from bench import report
@@ -420,8 +420,13 @@ def render_flights(rows: list[FlightRow], speedup: float, command: str) -> str:
     return "\n".join(lines)
 
 
+def _renumbered(rows: list[FlightRow], base: int) -> list[FlightRow]:
+    """Kill runs numbered on after `base` kept rows (the clean run keeps -1)."""
+    return [r if r.run < 0 else replace(r, run=r.run + base) for r in rows]
+
+
 def main_flights(kill_runs: int, speedup: float, csv_path: str | Path, out: str | None,
-                 command: str, clean: bool = True) -> int:
+                 command: str, clean: bool = True, keep: bool = False) -> int:
     def save(rows: list[FlightRow]) -> str:
         report.write_csv(rows, csv_path)
         body = render_flights(rows, speedup, command)
@@ -429,7 +434,14 @@ def main_flights(kill_runs: int, speedup: float, csv_path: str | Path, out: str 
             report.update_section("distributed-flight", body, out)
         return body
 
-    rows = flights(kill_runs, speedup, each=save, clean=clean)
+    kept = report.read_csv_rows(FlightRow, csv_path) if keep else []
+    first = max([r.seed for r in kept if r.run >= 0], default=0) + 1
+    if keep:
+        print(f"kept {len(kept)} run(s) from {csv_path}; kill runs go on from seed {first}",
+              file=sys.stderr)
+    rows = kept + flights(kill_runs, speedup, seed0=first, clean=clean,
+                          each=lambda new: save(kept + _renumbered(new, len(kept))))
+    rows = kept + _renumbered(rows[len(kept):], len(kept))
     print(save(rows))
     if out:
         print(f"rewrote the distributed-flight section of {out}", file=sys.stderr)

@@ -121,6 +121,16 @@ def write_csv(rows: list, path: str | Path) -> Path:
     return path
 
 
+def read_csv_rows(cls, path: str | Path) -> list:
+    """Rows of a dataclass of plain fields (int, float, str, bool) back from write_csv."""
+    kinds = {"int": int, "float": float, "str": str,
+             "bool": lambda v: v.strip().lower() == "true"}
+    types = {f.name: kinds[str(f.type)] for f in fields(cls)}
+    with open(path, newline="", encoding="utf-8") as f:
+        return [cls(**{k: types[k](v) if v != "" or types[k] is str else math.nan
+                       for k, v in row.items()}) for row in csv.DictReader(f)]
+
+
 def _cell(v: Any) -> Any:
     if isinstance(v, float):
         return "" if math.isnan(v) else f"{v:.9g}"

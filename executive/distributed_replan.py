@@ -32,8 +32,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
-from executive.replan import (Replan, carried_brick, picked_positions, placed_bricks,
-                              take_over)
+from executive.replan import (Replan, carried_brick, hand_over, picked_positions,
+                              placed_bricks, take_over)
 from executive.runner import ActionFailed
 from planner.state import AgentState, MissionState
 
@@ -378,9 +378,6 @@ class NetRecoverer:
             self.ctx.say(f"{self.me}: out of the new plan: {plan.solver['excluded']}")
         ex.log.add(t, "", "", "replan", None, rp.line())
         self.ctx.say(f"{self.me}: re-plan " + rp.line())
-        r = self.runner
-        if r.done:
-            r._prepared = False
-        r.new_plan(plan.agents.get(self.me, {}).get("actions", []))
+        hand_over(self.runner, plan, self.state)
         self.reasons = []
         self.phase = "run"

@@ -145,6 +145,16 @@ def take_over(rp: Replan, old: Plan, new: Plan, board, state: MissionState) -> N
             del table[aid]
 
 
+def hand_over(runner, plan: Plan, state: MissionState) -> None:
+    """A runner still in the team takes its part of a new plan version."""
+    held = {a.id: a.carrying for a in state.agents}
+    if hasattr(runner, "carrying"):    # what it holds now is what the state says:
+        runner.carrying = held.get(runner.id)   # a brick lost meanwhile is not held twice
+    if runner.done:
+        runner._prepared = False       # it finished (landed / holding): start again
+    runner.new_plan(plan.agents.get(runner.id, {}).get("actions", []))
+
+
 class Replanner:
     """Plans the rest of the mission from a state with one solver, on a worker thread."""
 
@@ -442,14 +452,9 @@ class Recoverer:
         ex.say("re-plan " + rp.line())
         for b, why in sorted(rp.dropped.items()):
             ex.say(f"  out of reach: {b}: {why}")
-        held = {a.id: a.carrying for a in self.state.agents}
         for x in ex.runners:
             if not x.out:
-                if hasattr(x, "carrying"):     # what it holds now is what the state says:
-                    x.carrying = held.get(x.id)  # a brick lost meanwhile is not held twice
-                if x.done:
-                    x._prepared = False        # it finished (landed / holding): start again
-                x.new_plan(plan.agents.get(x.id, {}).get("actions", []))
+                hand_over(x, plan, self.state)
         self.reasons = []
         self.phase = "run"
 

@@ -372,3 +372,34 @@ def test_overrun_replans_when_switched_on(mission, plan, tmp_path):
     complete, right = wall_verdict(result.summary)
     assert complete and right
     no_vehicle_airborne(result)
+
+
+class _Runner:
+    """What hand_over touches of a runner."""
+
+    def __init__(self, rid, carrying, done=False):
+        self.id, self.carrying, self.done, self._prepared = rid, carrying, done, True
+        self.actions = None
+
+    def new_plan(self, actions):
+        self.actions = actions
+
+
+def test_hand_over_gives_a_runner_what_the_state_says_it_holds(plan):
+    """The in-process and the distributed re-plan both hand a version over this way: a
+    brick lost in the meantime is not held (and so lost) twice, and a finished runner is
+    prepared again."""
+    from executive.replan import hand_over
+    from planner.state import AgentState, MissionState
+
+    agent = next(iter(plan.agents))
+    state = MissionState(plan.mission_sha256, agents=(AgentState(agent, carrying=None),))
+    r = _Runner(agent, carrying="B1.1", done=True)
+    hand_over(r, plan, state)
+    assert r.carrying is None
+    assert r._prepared is False
+    assert r.actions == plan.agents[agent]["actions"]
+    kept = _Runner(agent, carrying=None)
+    hand_over(kept, plan, MissionState(plan.mission_sha256,
+                                       agents=(AgentState(agent, carrying="B2.1"),)))
+    assert kept.carrying == "B2.1" and kept._prepared is True
