@@ -164,6 +164,29 @@ def register(sub: argparse._SubParsersAction) -> None:
     f.add_argument("--out", default=None, metavar="MD",
                    help="markdown file whose faults section is rewritten (default: print only)")
     f.set_defaults(handler=cmd_faults)
+    q = bsub.add_parser("sitl-load", help="the SITL mock's process CPU, idle and streaming",
+                        description="Process CPU of the mock idle (no client, 1x) and with the "
+                                    "team armed and streaming (10x), side by side.")
+    q.add_argument("mission", nargs="?", default="configs/missions/paper_mission2.yaml")
+    q.add_argument("--seconds", type=float, default=10.0, help="wall seconds per run")
+    q.add_argument("--out", default=None, metavar="MD", help="e.g. docs/BENCHMARKS.md")
+    q.set_defaults(handler=cmd_sitl_load)
+
+    r = bsub.add_parser("separation", help="randomised-timing flights: wall, collisions, "
+                        "separation, fidelity",
+                        description="Seeded runs per mission in the SITL mock with the UGV "
+                                    "arm cycle and the locate phase drawn from ranges.")
+    r.add_argument("missions", nargs="*", default=["configs/missions/paper_mission2.yaml",
+                                                   "configs/missions/mbzirc2020.yaml"])
+    r.add_argument("--runs", type=int, default=20, help="runs per mission (default 20)")
+    r.add_argument("--seed", type=int, default=1, help="seed of the first run (default 1)")
+    r.add_argument("--speedup", type=float, default=10.0, help="mock speed-up (default 10)")
+    r.add_argument("--arm", default="4,10", metavar="LO,HI", help="UGV arm cycle range, s")
+    r.add_argument("--locate", default="3,8", metavar="LO,HI", help="locate range, s")
+    r.add_argument("--csv", default=None, metavar="PATH",
+                   help="per-run CSV (default bench/results/separation.csv)")
+    r.add_argument("--out", default=None, metavar="MD", help="e.g. docs/BENCHMARKS.md")
+    r.set_defaults(handler=cmd_separation)
 
 
 def _ints(text: str, flag: str) -> list[int]:
@@ -311,3 +334,31 @@ def cmd_realism(args: argparse.Namespace) -> int:
                         realism.sweep_csv_of(Path(args.csv or realism.DEFAULT_CSV)),
                         args.out, _command(),
                         section=args.section)
+def cmd_sitl_load(args: argparse.Namespace) -> int:
+    from bench import sitl_load
+
+    if not args.seconds > 0:
+        raise InputError([Problem("--seconds", f"must be positive, got {args.seconds}")])
+    return sitl_load.main(args.mission, args.seconds, args.out, _command())
+
+
+def _range(text: str, flag: str) -> tuple[float, float]:
+    try:
+        lo, hi = (float(x) for x in text.split(","))
+    except ValueError:
+        lo = hi = -1.0
+    if not 0 <= lo <= hi:
+        raise InputError([Problem(flag, f"expected LO,HI seconds with 0 <= LO <= HI, got '{text}'")])
+    return lo, hi
+
+
+def cmd_separation(args: argparse.Namespace) -> int:
+    from bench import separation
+
+    if args.runs < 1:
+        raise InputError([Problem("--runs", f"must be at least 1, got {args.runs}")])
+    if not args.speedup > 0:
+        raise InputError([Problem("--speedup", f"must be positive, got {args.speedup}")])
+    return separation.main(args.missions, args.runs, args.seed, args.speedup,
+                           _range(args.arm, "--arm"), _range(args.locate, "--locate"),
+                           args.csv or separation.DEFAULT_CSV, args.out, _command())

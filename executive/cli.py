@@ -174,7 +174,7 @@ def cmd_run(args: argparse.Namespace) -> int:
                           fence_of(mission) if mission else None,
                           heights_of(mission) if mission else None, _say, not args.quiet,
                           loss_floor_wall_s=SPEDUP_LOSS_FLOOR_WALL_S if args.vehicle_clock else 0.0,
-                          view=view, replanner=replanner,
+                          view=view, replanner=replanner, mission=mission,
                           recovery=mission.recovery if replanner else None)
         code = _print_run(result)
         if view is not None:

@@ -37,7 +37,7 @@ def fly_in_mock(mission, plan, out_dir: Path | None, speedup: float = 5.0,
                 flavour: str | None = None, faults=None, progress: bool = True,
                 say: Callable[[str], None] = print, configs: dict | None = None,
                 unreachable: tuple[str, ...] = (), view=None, realism=None,
-                replan: str | None = None) -> RunResult:
+                replan: str | None = None, timings=None) -> RunResult:
     """Fly `plan` in a fresh in-process Simulation of `mission`; returns the run result.
 
     The simulated vehicles take free UDP ports (so runs never collide with anything else on
@@ -46,7 +46,8 @@ def fly_in_mock(mission, plan, out_dir: Path | None, speedup: float = 5.0,
     port nobody answers on (a vehicle that is off); realism: the mock's
     sitl_mock.realism.Realism (None: its realistic defaults; Realism.ideal(): exact);
     replan: a solver name to answer failures with the mission's recovery policy and
-    re-plans (None: the first failure ends in the safe state)."""
+    re-plans (None: the first failure ends in the safe state); timings: the mock's arm
+    cycles and locate phase (sitl_mock.timings.Timings; default the mission's timing)."""
     from sitl_mock import Simulation
     from sitl_mock.link import unused_udp_port
 
@@ -54,7 +55,8 @@ def fly_in_mock(mission, plan, out_dir: Path | None, speedup: float = 5.0,
     if flavour:
         configs = {k: replace(c, autopilot=flavour) for k, c in configs.items()}
     sim = Simulation.from_mission(mission, speedup=speedup, flavour=flavour, faults=faults,
-                                  ports={a.id: 0 for a in mission.agents}, realism=realism)
+                                  ports={a.id: 0 for a in mission.agents}, realism=realism,
+                                  timings=timings)
     with sim:
         for c in sim.connections():
             if c.agent in configs:
@@ -69,19 +71,21 @@ def fly_in_mock(mission, plan, out_dir: Path | None, speedup: float = 5.0,
             replanner = Replanner(mission, replan, out_dir=out_dir)
         return fly_plan(plan, configs, sim.clock, out_dir, fence_of(mission), heights_of(mission),
                         say, progress, report, loss_floor_wall_s=LOSS_FLOOR_WALL_S, view=view,
-                        replanner=replanner, recovery=mission.recovery if replan else None)
+                        replanner=replanner, recovery=mission.recovery if replan else None,
+                        mission=mission)
 
 
 def wall_verdict(summary) -> tuple[bool, bool]:
     """(complete and right, right as far as built) from the world report: every slot built
     within tolerance and in support order, no brick resting outside a slot, no geofence
-    breach.  A brick lying dropped on the ground does not make a wall wrong (it is
+    breach, no collision.  A brick lying dropped on the ground does not make a wall wrong (it is
     reported)."""
     wall = summary.wall or {}
     slots = wall.get("slots", [])
     tol = wall.get("tolerance_m", 0.05)
     built = [x for x in slots if x.get("placed")]
-    right = not wall.get("extra") and not wall.get("fence_breaches") and all(
+    right = (not wall.get("extra") and not wall.get("fence_breaches")
+             and not wall.get("collisions")) and all(
         x["error_m"] is not None and x["error_m"] <= tol and x["support_order_ok"]
         and (x.get("yaw_error_deg") or 0.0) <= 10.0 for x in built)
     return right and len(built) == len(slots) and bool(slots), right

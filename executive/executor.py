@@ -13,6 +13,7 @@ import time
 from dataclasses import dataclass, field
 from typing import Callable
 
+from executive.airspace import airspace_of
 from executive.events import Board
 from executive.log import ExecLog
 from executive.runner import ActionFailed, Context, Runner
@@ -60,13 +61,15 @@ class Executive:
     def __init__(self, plan: Plan, configs: dict[str, AgentConfig], links: dict[str, Link],
                  clock: Clock, log: ExecLog, brick_heights: dict[str, float] | None = None,
                  say: Callable[[str], None] = lambda s: None, runner_factory=None,
-                 replanner=None, recovery=None):
+                 replanner=None, recovery=None, zones=None, locate_s: float = 0.0):
         self.plan = plan
         self.clock = clock
         self.links = links
         self.log = log
         self.say = say
-        self.ctx = Context(Board(), log, configs, dict(brick_heights or {}))
+        board = Board(airspace=airspace_of(zones, configs)) if zones else Board()
+        self.ctx = Context(board, log, configs, dict(brick_heights or {}), zones=zones,
+                           locate_s=locate_s)
         self.runners = (runner_factory or build_runners)(plan, configs, links, self.ctx)
         self.stop_requested = ""
         self.ticks = TickLateness(float(getattr(clock, "speedup", 1.0)))

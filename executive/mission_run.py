@@ -68,8 +68,11 @@ def fly_plan(plan: Plan, configs: dict[str, AgentConfig], clock: Clock, out_dir:
              say: Callable[[str], None] = print, progress: bool = True,
              world_report: Callable[[], dict] | None = None,
              loss_floor_wall_s: float = 0.0, view=None, replanner=None,
-             recovery=None) -> RunResult:
+             recovery=None, mission=None) -> RunResult:
     """Connect, preflight, execute; `world_report` (a simulator's) is folded into the summary.
+
+    mission: the plan's mission, if known — its zone model shapes the airspace leases and
+    its min_separation_m is kept (docs/executive.md, "Separation").
 
     loss_floor_wall_s: a sped-up simulation's lower bound on link-loss detection, in wall
     seconds (see Link).  view: a live web view (executive.view.live.LiveView) to feed.
@@ -112,8 +115,13 @@ def fly_plan(plan: Plan, configs: dict[str, AgentConfig], clock: Clock, out_dir:
         if log_path:
             files["log"] = log_path
         say("all preflight checks passed: executing the plan")
+        zones = None
+        if mission is not None:
+            from planner.zones import build_zones
+            zones = build_zones(mission)
         executive = Executive(plan, configs, links, clock, log, brick_heights, say,
-                              replanner=replanner, recovery=recovery)
+                              replanner=replanner, recovery=recovery, zones=zones,
+                              locate_s=mission.timing.locate_s if mission is not None else 0.0)
         executive.ctx.fence = fence                    # the runners' setpoint geofence
         if view is not None:
             log.listeners.append(view.on_record)

@@ -360,8 +360,8 @@ class Recoverer:
             for aid in [k for k in table if k.count("/") == 2 and k.split("/")[2] not in keep]:
                 del table[aid]
         board.meetings.clear()
-        board.claims.clear()
-        board.requests.clear()
+        for holder in list(board.airspace.pending):   # requests ranked by the old plan's
+            board.airspace.withdraw(holder)           # times: ask anew (leases stay)
         ex.plan = plan
         self.versions.append((t, plan))
         if self.replanner.out_dir is not None:         # every version beside its state

@@ -48,6 +48,8 @@ class Context:
     t0: float = 0.0                                                  # clock time of plan t=0
     fence: object | None = None      # executive.preflight.Fence: setpoints stay inside it
     recovery: Recovery | None = None          # the mission's recovery settings (None: none)
+    zones: object | None = None          # planner.zones.ZoneModel of the mission, if known
+    locate_s: float = 0.0                # the plan's time to locate a brick at the pile
 
     def height(self, colour: str) -> float:
         return self.brick_heights.get(colour, 0.2)

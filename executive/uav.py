@@ -13,7 +13,9 @@ import math
 from typing import Iterator
 
 from executive import geofence
-from executive.runner import STREAM_BEFORE_OFFBOARD_S, ActionFailed, Runner, action_timeout
+from executive.airspace import Lease, disc, path
+from executive.leasing import Leasing
+from executive.runner import STREAM_BEFORE_OFFBOARD_S, ActionFailed, Runner
 from executive.settle import SettleRule, SettleWindow, Verdict
 from executive.trajectory import Limits, Motion, State, plan_motion
 from mavlink_iface import frames
@@ -27,7 +29,7 @@ TAKEOFF_TOL_M = 0.3
 RETRY_CLIMB_M = 0.5        # climb before locating the brick again after a missed grasp
 
 
-class UavRunner(Runner):
+class UavRunner(Leasing, Runner):
     def __init__(self, *args, **kwargs):
         super().__init__(*args, **kwargs)
         c = self.cfg
@@ -58,6 +60,7 @@ class UavRunner(Runner):
         if self.sp is None:
             return
         h, sp = self.frame_home(), geofence.guard_setpoint(self, self.sp)
+        self.check_inside(sp.pos)
         self.link.send_position_target(frames.enu_to_ned(sp.pos, h),
                                        frames.enu_vec_to_ned(sp.vel),
                                        frames.enu_vec_to_ned(sp.acc),
@@ -180,53 +183,131 @@ class UavRunner(Runner):
                  f"reapproaches {approaches}")
         return verdict
 
-    # -- airspace --------------------------------------------------------------------------
-    def claim(self, xy) -> Iterator:
-        """Wait (out of others' way) until the column at `xy` is ours."""
-        board = self.ctx.board
-        if not board.claim(self.id, xy, self.brick):
-            self.log("wait", f"for airspace at ({xy[0]:.1f}, {xy[1]:.1f})")
-            since = self.now
-            # waiting for another vehicle is a dependency, not this action overrunning: it
-            # has its own limit and does not eat into the action's timeout
-            limit = (action_timeout(self.current, self.cfg) if self.current
-                     else self.cfg.timeouts.action_margin_s)
-            while not board.claim(self.id, xy, self.brick):
-                if self.now - since > limit:
-                    raise self.fail(f"waited {self.now - since:.1f} s for airspace at "
-                                    f"({xy[0]:.1f}, {xy[1]:.1f}) (limit {limit:.1f} s)", "timeout")
-                yield from self.idle()
-            if self.deadline is not None:
-                self.deadline += self.now - since
+    # -- airspace (leases, executive/airspace.py) ------------------------------------------
+    def here(self) -> tuple[float, float, float]:
+        if self.sp is not None:
+            return self.sp.pos
+        return self.position() or tuple(self.cfg.home)
 
-    def free(self) -> None:
-        self.ctx.board.free(self.id)
+    def band(self, lo: float, hi: float | None = None) -> tuple[float, float]:
+        tol = self.air.tol_z_m
+        return (min(lo, hi if hi is not None else lo) - tol, max(lo, hi if hi is not None else lo) + tol)
 
-    def idle(self) -> Iterator:
-        """Hover; if hovering near a column another UAV claims or wants, make way first."""
-        if self.sp is not None and self.in_air():
-            here = self.sp.pos
-            if self.ctx.board.in_the_way(self.id, here, self.brick):
-                spot = self.park_spot()
-                self.log("make_way", f"to ({spot[0]:.1f}, {spot[1]:.1f})")
-                yield from self.fly((spot[0], spot[1], here[2]), "park", sync=False)
-                return
-        yield
+    def hold_lease(self) -> Lease:
+        p = self.here()
+        group, _ = self.joint() if self.current else (None, ())
+        return Lease(self.id, disc(p[:2], self.air.margin_m), self.band(p[2]),
+                     f"hold at ({p[0]:.1f}, {p[1]:.1f}, {p[2]:.1f})", group)
 
-    def park_spot(self) -> tuple[float, float]:
-        """The nearest point on the way home that is clear of others' columns."""
-        here, home = self.sp.pos, self.cfg.home
-        d = math.hypot(home[0] - here[0], home[1] - here[1])
-        steps = max(1, int(d / 0.5))
-        for k in range(1, steps + 1):
-            f = k / steps
-            p = (here[0] + f * (home[0] - here[0]), here[1] + f * (home[1] - here[1]))
-            if not self.ctx.board.in_the_way(self.id, (p[0], p[1]), self.brick):
-                return p
-        return (home[0], home[1])
+    def work_lease(self, a: Action, kind: str, above, alt: float) -> Lease:
+        """Where this vehicle works on the brick — its centre over the grip point, within the
+        zone model's margin — from the ground up to the cruise altitude: descend, grab or
+        release, climb out.  (A subset of the brick's work shape in the zone model, so
+        actions the plan runs in parallel, in disjoint zones, never conflict.)"""
+        z = self.ctx.zones
+        r = z.margin_m if z is not None else self.air.margin_m
+        where = ("pile " + a.colour) if kind == "pick" else ("slot of " + a.brick)
+        if z is not None and a.brick in z.pick:
+            where += " (" + ", ".join(z.held(a.brick, a.action)) + ")"
+        return Lease(self.id, disc(above, r), (0.0, alt + self.air.tol_z_m), f"work at {where}",
+                     self.joint()[0])
+
+    def transit_leases(self, goal_xy, alt: float, where: str, group: str | None = None
+                       ) -> tuple[Lease, ...]:
+        """Climb (or descend) here to `alt`, then the straight leg at `alt` to goal_xy."""
+        p, m, g = self.here(), self.air.margin_m, group
+        return (Lease(self.id, disc(p[:2], m), self.band(p[2], alt),
+                      f"column at ({p[0]:.1f}, {p[1]:.1f}) to {alt:g} m", g),
+                Lease(self.id, path(p[:2], goal_xy, m), self.band(alt),
+                      f"transit to {where} at {alt:g} m", g))
+
+    def park_leases(self, spot):
+        p, m = self.here(), self.air.margin_m
+        return (Lease(self.id, path(p[:2], spot, m), self.band(p[2]),
+                      f"move to ({spot[0]:.1f}, {spot[1]:.1f}) at {p[2]:.1f} m"),
+                Lease(self.id, disc(spot, m), self.band(p[2]),
+                      f"hold at ({spot[0]:.1f}, {spot[1]:.1f}, {p[2]:.1f})"))
+
+    def can_make_way(self) -> bool:
+        # not in the middle of a joint action (partners fly together)
+        return self.sp is not None and self.in_air() and not (self.current and
+                                                              self.current.partners)
+
+    def park_origin(self):
+        return self.here()
+
+    def move_to(self, spot) -> Iterator:
+        yield from self.fly((spot[0], spot[1], self.sp.pos[2]), "park", sync=False)
+
+    def go_work(self, a: Action, kind: str) -> Iterator:
+        """GP/GW: lease the way (climb here, the leg at cruise) and the hold above the
+        target; fly there.  Joint partners fly their GP each on its own, at its own cruise
+        altitude (their legs may cross: no exemption before they carry); they carry the
+        brick in formation at the pair's altitude from PU's climb to PD's release."""
+        solo = kind == "pick"
+        alt = self.cfg.cruise_altitude if solo else self.cruise(a)
+        group = None if solo else self.joint()[0]
+        above = self.body_point((a.target[0], a.target[1], 0.0), math.radians(a.yaw_deg))
+        where = ("pile " + a.colour) if kind == "pick" else ("slot of " + a.brick)
+        hold = Lease(self.id, disc(above[:2], self.air.margin_m), self.band(alt),
+                     f"hold above {where} at {alt:g} m", group)
+        yield from self.acquire(lambda: self.transit_leases(above[:2], alt, where, group)
+                                + (hold,), a.start_s, joint=not solo)
+        if not self.in_air():
+            yield from self.take_off(alt)
+        if self.sp is None:
+            self.start_stream()
+        if abs(self.sp.pos[2] - alt) > 0.05 or not solo:
+            yield from self.fly((self.sp.pos[0], self.sp.pos[1], alt), "climb", sync=not solo)
+        yield from self.fly((above[0], above[1], alt), "transit", sync=not solo)
+        self.keep(hold)
+        if kind == "pick":
+            # the plan's locate phase: hover over the brick while it is found (joint partners
+            # then grab within a few seconds of each other, inside the pair's grip window)
+            yield from self.wait(self.ctx.locate_s)
+
+    def lease_work(self, a: Action, kind: str) -> Iterator:
+        """PU/PD: lease the work column (ground to cruise) over the target before
+        descending.  A vehicle that made way while it waited first flies back above the
+        target at its altitude (leased with the column) and, at a pile, locates again."""
+        alt = self.cruise(a)
+        above = self.body_point((a.target[0], a.target[1], 0.0), math.radians(a.yaw_deg))
+        work = self.work_lease(a, kind, above[:2], alt)
+
+        def away() -> bool:
+            p = self.here()
+            return math.hypot(p[0] - above[0], p[1] - above[1]) > 0.05
+
+        def leases():          # from where the vehicle is now (it may make way meanwhile)
+            if not away():
+                return (work,)
+            p = self.here()
+            return (Lease(self.id, path(p[:2], above[:2], self.air.margin_m), self.band(p[2]),
+                          f"back above {work.what[8:]}", self.joint()[0]), work)
+        yield from self.acquire(leases, a.start_s)
+        moved = away()
+        if moved or a.partners:
+            yield from self.fly((above[0], above[1], self.here()[2]), "back")
+        if moved and kind == "pick":
+            yield from self.wait(self.ctx.locate_s)
+
+    def leave_work(self, a: Action) -> Iterator:
+        """After PU/PD: hold above the target.  Joint partners hold as a pair after PU
+        (carrying); after PD they first part vertically to their own cruise altitudes
+        (inside the joint lease), then each holds there."""
+        group = None
+        if a.partners and a.action == "PD":
+            yield from self.climb_to(self.cfg.cruise_altitude, "part")
+            yield from self.meet("apart")
+        elif a.partners:
+            group = a.brick                   # still carrying it together
+        self.keep(Lease(self.id, disc(self.here()[:2], self.air.margin_m),
+                        self.band(self.here()[2]), "hold after " + a.action + " of " + a.brick,
+                        group))
 
     # -- program --------------------------------------------------------------------------
     def prepare(self) -> Iterator:
+        self.lease_start()
         if self.flavour == "px4" and self.actions:
             self.start_stream()          # PX4 needs setpoints before OFFBOARD
         yield
@@ -279,22 +360,10 @@ class UavRunner(Runner):
         return (p[0], p[1], z)
 
     def go_to_pile(self, a: Action) -> Iterator:
-        alt = self.cruise(a)
-        if not self.in_air():
-            yield from self.take_off(alt)
-        if self.sp is None:
-            self.start_stream()
-        yield from self.climb_to(alt, "climb")
-        above = self.body_point((a.target[0], a.target[1], 0.0), math.radians(a.yaw_deg))
-        yield from self.claim(above[:2])
-        yield from self.fly((above[0], above[1], alt), "transit")
+        yield from self.go_work(a, "pick")
 
     def go_to_wall(self, a: Action) -> Iterator:
-        alt = self.cruise(a)
-        yield from self.climb_to(alt, "climb")
-        above = self.body_point((a.target[0], a.target[1], 0.0), math.radians(a.yaw_deg))
-        yield from self.claim(above[:2])
-        yield from self.fly((above[0], above[1], alt), "transit")
+        yield from self.go_work(a, "place")
 
     def _grip_height(self, a: Action, clearance: float = 0.0) -> float:
         """The gripping point's height: the brick's top (in the pile or in its slot)."""
@@ -304,6 +373,7 @@ class UavRunner(Runner):
         """Descend, grab, confirm; a grasp not confirmed: open, climb, locate the brick
         again and retry, up to `retries` times (joint partners retry together), then
         escalate (grasp_missed)."""
+        yield from self.lease_work(a, "pick")
         yaw = math.radians(a.yaw_deg)
         low = self.body_point((a.target[0], a.target[1], self._grip_height(a)), yaw)
         retries = self.grasp_retries()
@@ -337,7 +407,7 @@ class UavRunner(Runner):
             if self.deadline is not None:         # a retry is not this action overrunning
                 self.deadline += self.now - started
         yield from self.climb_to(self.cruise(a), "climb")
-        self.free()
+        yield from self.leave_work(a)
 
     def check_payload(self) -> None:
         if self.carrying and self.cfg.gripper.confirm == "gripper_state" \
@@ -360,6 +430,7 @@ class UavRunner(Runner):
         yield from self.wait(0.5)
 
     def place(self, a: Action) -> Iterator:
+        yield from self.lease_work(a, "place")
         yaw = math.radians(a.yaw_deg)
         low = self.body_point((a.target[0], a.target[1], self._grip_height(a, PLACE_CLEARANCE_M)),
                               yaw)
@@ -374,7 +445,7 @@ class UavRunner(Runner):
         yield from self.grip(False, a)
         yield from self.meet("released")
         yield from self.climb_to(self.cruise(a), "climb")
-        self.free()
+        yield from self.leave_work(a)
 
     def grip(self, grab: bool, a: Action) -> Iterator:
         g, tout = self.cfg.gripper, self.cfg.timeouts
@@ -383,7 +454,9 @@ class UavRunner(Runner):
                                             tout.command_retries)
         yield from self.await_command(tracker, f"gripper {what}")
         if g.confirm == "gripper_state":
-            end = self.now + GRASP_WAIT_S
+            # a grab may first have to locate the brick: allow the plan's locate time twice
+            since = self.now
+            end = self.now + GRASP_WAIT_S + (2 * self.ctx.locate_s if grab else 0.0)
             # a joint partner's release leaves our gripper closed on nothing: not holding
             while (self.link.tel.gripper != GRIPPER_HOLDING) if grab else \
                     (self.link.tel.gripper in (None, GRIPPER_HOLDING)):
@@ -391,7 +464,7 @@ class UavRunner(Runner):
                     state = self.link.tel.gripper
                     raise self.fail(
                         f"{'grasp not confirmed' if grab else 'release not confirmed'}: gripper "
-                        f"reports {_gripper_name(state)} after {GRASP_WAIT_S:g} s",
+                        f"reports {_gripper_name(state)} after {end - since:.3g} s",
                         "grasp_missed" if grab else "command_rejected")
                 yield
         self.log("grab" if grab else "release", a.brick)
@@ -401,10 +474,17 @@ class UavRunner(Runner):
         if self.sp is None or (not self.actions and not self.in_air()):
             return
         alt = self.cfg.cruise_altitude
-        yield from self.climb_to(alt, "home-climb")
         h = self.cfg.home
+        down = Lease(self.id, disc(h[:2], self.air.margin_m), self.band(h[2], alt),
+                     f"landing at home ({h[0]:.1f}, {h[1]:.1f})")
+        yield from self.acquire(lambda: self.transit_leases(h[:2], alt, "home") + (down,),
+                                math.inf)
+        yield from self.climb_to(alt, "home-climb")
         yield from self.fly((h[0], h[1], alt), "home")
+        self.keep(down)
         yield from self.land()
+        self.keep(Lease(self.id, disc(h[:2], self.air.margin_m), self.band(h[2]),
+                        "on the ground at home"))
 
     def land(self) -> Iterator:
         tout = self.cfg.timeouts

@@ -7,6 +7,8 @@ import math
 from typing import Iterator
 
 from executive import geofence
+from executive.airspace import GROUND_BAND_TOP_M, Lease, disc, path
+from executive.leasing import Leasing
 from executive.runner import STREAM_BEFORE_OFFBOARD_S, ActionFailed, Runner
 from mavlink_iface.telemetry import GRIPPER_HOLDING, GRIPPER_OPEN
 from planner.plan import Action
@@ -17,18 +19,20 @@ GRIP_WAIT_S = 3.0
 HOME_DRIVE_S = 120.0       # s the drive home may take before the UGV holds where it is
 
 
-class UgvRunner(Runner):
+class UgvRunner(Leasing, Runner):
     def __init__(self, *args, **kwargs):
         super().__init__(*args, **kwargs)
         c = self.cfg
         self.limits = DriveLimits(c.v_max, c.a_max, c.j_max, c.yaw_rate_max)
         self.cmd = Command(0.0, 0.0)
         self.armed = False
+        self.rest = (c.home[0], c.home[1])     # where the last drive ended (leases start here)
 
     def stop_motion(self) -> None:
         self.cmd = Command(0.0, 0.0)
 
     def send_setpoint(self) -> None:
+        self.check_inside(self.position(), slack=0.3)      # measured: allow tracking error
         # ENU yaw rate (counter-clockwise) -> NED yaw rate (clockwise)
         self.link.send_body_velocity(geofence.guard_forward(self, self.cmd.forward),
                                      -self.cmd.yaw_rate)
@@ -38,6 +42,10 @@ class UgvRunner(Runner):
         return None if p is None else Pose(p[0], p[1], self.yaw())
 
     def prepare(self) -> Iterator:
+        p = self.position()
+        if p is not None:
+            self.rest = (p[0], p[1])
+        self.lease_start()
         if not self.actions:
             return
         self.cmd = Command(0.0, 0.0)
@@ -49,22 +57,24 @@ class UgvRunner(Runner):
         self.armed = True
 
     def perform(self, a: Action) -> Iterator:
-        if a.action in ("GP", "GW"):
-            board = self.ctx.board
-            xy = (a.target[0], a.target[1])
-            if not board.claim(self.id, xy, a.brick):
-                self.log("wait", f"for space at ({xy[0]:.1f}, {xy[1]:.1f})")
-                while not board.claim(self.id, xy, a.brick):
-                    yield from self.idle()
-            arm = self.cfg.arm
-            offset = arm.offset if arm else (0.0, 0.0)
-            yield from self.drive(arm_pose(xy, math.radians(a.yaw_deg), offset))
-        elif a.action == "PU":
+        xy = (a.target[0], a.target[1])
+        arm = self.cfg.arm
+        offset = arm.offset if arm else (0.0, 0.0)
+        goal = arm_pose(xy, math.radians(a.yaw_deg), offset)
+        away = math.hypot(goal.x - self.rest[0], goal.y - self.rest[1]) > 0.05
+        if a.action in ("GP", "GW") or away:       # PU/PD: back there if it made way
+            work = self.work_lease(a, (goal.x, goal.y))
+            yield from self.acquire(lambda: (self.drive_lease((goal.x, goal.y),
+                                                              work.what[8:]), work), a.start_s)
+            yield from self.drive(goal)
+            self.rest = (goal.x, goal.y)
+            self.keep(work)
+        if a.action == "PU":
             yield from self.pick_up(a)
-            self.ctx.board.free(self.id)
-        else:
+            self.keep(self.hold_lease())
+        elif a.action == "PD":
             yield from self.grip(False, a)
-            self.ctx.board.free(self.id)
+            self.keep(self.hold_lease())
 
     def pick_up(self, a: Action) -> Iterator:
         """Grab with the arm; a grasp not confirmed: open, and grab again, up to the
@@ -87,27 +97,45 @@ class UgvRunner(Runner):
             if self.deadline is not None:         # a retry is not this action overrunning
                 self.deadline += self.now - started
 
-    def idle(self) -> Iterator:
-        """Wait; if standing near a spot another agent claims or wants, drive out of the way."""
-        p = self.position()
-        if p is not None and self.armed and self.ctx.board.in_the_way(self.id, p, self.brick):
-            spot = self.park_spot(p)
-            self.log("make_way", f"to ({spot[0]:.1f}, {spot[1]:.1f})")
-            yaw = math.atan2(spot[1] - p[1], spot[0] - p[0])
-            yield from self.drive(Pose(spot[0], spot[1], yaw))
-            return
-        yield
+    # -- airspace (leases, executive/airspace.py): all on the ground band ------------------
+    def ground(self) -> tuple[float, float]:
+        return (0.0, GROUND_BAND_TOP_M)
 
-    def park_spot(self, here) -> tuple[float, float]:
-        home = self.cfg.home
-        d = math.hypot(home[0] - here[0], home[1] - here[1])
-        steps = max(1, int(d / 0.5))
-        for k in range(1, steps + 1):
-            f = k / steps
-            p = (here[0] + f * (home[0] - here[0]), here[1] + f * (home[1] - here[1]))
-            if not self.ctx.board.in_the_way(self.id, p, self.brick):
-                return p
-        return (home[0], home[1])
+    def hold_lease(self) -> Lease:
+        p = self.rest
+        return Lease(self.id, disc(p, self.air.margin_m), self.ground(),
+                     f"standing at ({p[0]:.1f}, {p[1]:.1f})")
+
+    def work_lease(self, a: Action, goal) -> Lease:
+        """Where the UGV stands to work on the brick, within the zone model's margin (a
+        subset of the brick's work shape in the zone model)."""
+        kind = "pick" if a.action in ("GP", "PU") else "place"
+        z = self.ctx.zones
+        r = z.margin_m if z is not None else self.air.margin_m
+        where = ("pile " + a.colour) if kind == "pick" else ("slot of " + a.brick)
+        if z is not None and a.brick in z.pick:
+            where += " (" + ", ".join(z.held(a.brick, a.action)) + ")"
+        return Lease(self.id, disc(goal, r), self.ground(), f"work at {where}")
+
+    def drive_lease(self, goal, where: str) -> Lease:
+        return Lease(self.id, path(self.rest, goal, self.air.margin_m), self.ground(),
+                     f"drive to {where}")
+
+    def park_leases(self, spot):
+        return (self.drive_lease(spot, f"({spot[0]:.1f}, {spot[1]:.1f})"),
+                Lease(self.id, disc(spot, self.air.margin_m), self.ground(),
+                      f"standing at ({spot[0]:.1f}, {spot[1]:.1f})"))
+
+    def park_origin(self):
+        return self.rest
+
+    def can_make_way(self) -> bool:
+        return self.armed
+
+    def move_to(self, spot) -> Iterator:
+        yaw = math.atan2(spot[1] - self.rest[1], spot[0] - self.rest[0])
+        yield from self.drive(Pose(spot[0], spot[1], yaw))
+        self.rest = (spot[0], spot[1])
 
     def drive(self, goal: Pose) -> Iterator:
         """To `goal` within the agent's drive tolerances (tolerances.drive_share of the wall's
@@ -144,13 +172,14 @@ class UgvRunner(Runner):
         planned = max(0.0, a.end_s - a.start_s)
         if g.confirm == "gripper_state":
             want = GRIPPER_HOLDING if grab else GRIPPER_OPEN
-            end = self.now + planned + GRIP_WAIT_S
+            # twice the plan's arm cycle (and locate, for a grab) before calling it failed
+            allow = 2 * (planned + (self.ctx.locate_s if grab else 0.0)) + GRIP_WAIT_S
+            end = self.now + allow
             while self.link.tel.gripper != want:
                 if self.now > end:
                     raise self.fail(f"{'grasp' if grab else 'release'} not confirmed: arm "
                                     f"gripper reports {self.link.tel.gripper} after "
-                                    f"{planned + GRIP_WAIT_S:g} s",
-                                    "grasp_missed" if grab else "command_rejected")
+                                    f"{allow:g} s", "grasp_missed" if grab else "command_rejected")
                 yield
         else:                        # no grasp sensor: give the arm its planned time
             end = self.now + planned
@@ -166,12 +195,19 @@ class UgvRunner(Runner):
             self.streaming = True
             yield from self.control_and_arm()
         h = self.cfg.home
+        home = Lease(self.id, disc(h[:2], self.air.margin_m), self.ground(), "standing at home")
+        yield from self.acquire(lambda: (self.drive_lease(h[:2], "home"), home), math.inf)
         limit = self.now + HOME_DRIVE_S
+        reached = True
         for _ in self.drive(Pose(h[0], h[1], math.radians(self.cfg.home_yaw_deg))):
             if self.now > limit:
                 self.log("home", f"not reached within {HOME_DRIVE_S:g} s: holding here")
+                reached = False        # it keeps the lease of its way home, where it stands
                 break
             yield
+        if reached:
+            self.rest = (h[0], h[1])
+            self.keep(home)
         self.cmd = Command(0.0, 0.0)
         tout = self.cfg.timeouts
         self.take_control(None)

@@ -4,7 +4,6 @@ shared simulated clock, run by one background thread."""
 from __future__ import annotations
 
 import logging
-import math
 import select
 import threading
 import time
@@ -17,10 +16,15 @@ from sitl_mock.frames import DEFAULT_ORIGIN, Geo
 from sitl_mock.link import Endpoint
 from sitl_mock.realism import Realism
 from sitl_mock.signing import VehicleSigning
+from sitl_mock.timings import Timings
 from sitl_mock.vehicle import Vehicle
 from sitl_mock.world import World, WorldReport
 
 log = logging.getLogger(__name__)
+
+MAX_SLEEP_S = 0.25        # wall: the loop notices stop() at least this often
+IDLE_STEP_WALL_S = 0.1    # wall: how often an idle simulation catches its clock up
+OVER_PERIOD_S = 0.1       # sim: how often "which brick is each vehicle over" is updated
 
 
 @dataclass(frozen=True)
@@ -46,16 +50,19 @@ class Simulation:
     def __init__(self, mission: Mission, speedup: float = 10.0, flavour: str | None = None,
                  faults: Faults | None = None, host: str = "127.0.0.1",
                  ports: dict[str, int] | None = None, signing=None,
-                 realism: Realism | None = None):
+                 realism: Realism | None = None, timings: Timings | None = None,
+                 collision_radius_m: float | None = None):
         self.mission = mission
         # realistic by default (sitl_mock.realism); Realism.ideal() for exact dynamics
         self.realism = realism if realism is not None else Realism()
+        self.timings = timings or Timings()
+        self.timings.validate()
         self.faults = faults or Faults()
         self.clock = SimClock(speedup)
         self.host = host
         self.dt = min(0.05, max(0.02, speedup * 0.002))
         self.world = World(mission, self.faults.gripper_failure_p, self.faults.seed,
-                           faults=self.faults)
+                           faults=self.faults, collision_radius_m=collision_radius_m)
         o = mission.origin
         self.geo = Geo(o.lat, o.lon, o.alt) if o else Geo(*DEFAULT_ORIGIN)
         self.lock = threading.RLock()
@@ -66,8 +73,12 @@ class Simulation:
         self._stop = threading.Event()
         self._t = 0.0
         self.error: BaseException | None = None
+        self.collision = None          # the first Collision (sitl_mock.world), if any
         self.busy_s = 0.0          # wall seconds spent working (not waiting in select)
         self.steps = 0
+        self.wakeups = 0
+        self._active = True
+        self._next_over = 0.0
         self._started_wall: float | None = None
         ports = ports or {}
         try:
@@ -82,7 +93,7 @@ class Simulation:
                     self.endpoints[ep.port] = ep
                     self._by_endpoint[ep.port] = []
                 v = Vehicle(cfg, flavour or cfg.autopilot, self.clock, self.world, self.faults,
-                            ep, self.geo, self.realism)
+                            ep, self.geo, self.realism, self.timings)
                 v.world_changed = self._gripper_changed
                 if signing is not None and signing.mode != "off":
                     v.signing = VehicleSigning(signing.mode, signing.keys.get(cfg.id), v.mav)
@@ -97,11 +108,15 @@ class Simulation:
     def from_mission(cls, mission: Mission, speedup: float = 10.0, flavour: str | None = None,
                      faults: Faults | None = None, host: str = "127.0.0.1",
                      ports: dict[str, int] | None = None, signing=None,
-                     realism: Realism | None = None) -> "Simulation":
+                     realism: Realism | None = None, timings: Timings | None = None,
+                     collision_radius_m: float | None = None) -> "Simulation":
         """All vehicles of the mission's team; flavour None = each agent config's autopilot;
         ports overrides agent ports (0 = any free port); signing: a sitl_mock.signing.SimSigning;
-        realism None = Realism() defaults."""
-        return cls(mission, speedup, flavour, faults, host, ports, signing, realism)
+        realism None = Realism() defaults; timings: arm cycles and locate (default: the
+        mission's timing, as the plan assumes); collision_radius_m: two vehicles closer than
+        this collide (default: the sum of their radius_m)."""
+        return cls(mission, speedup, flavour, faults, host, ports, signing, realism, timings,
+                   collision_radius_m)
 
     # --- lifecycle -----------------------------------------------------------------------
     def start(self) -> "Simulation":
@@ -173,16 +188,19 @@ class Simulation:
     def _run(self) -> None:
         try:
             self._started_wall = time.monotonic()
+            socks = list(self.endpoints.values())
             while not self._stop.is_set():
                 t0 = time.monotonic()
                 with self.lock:
                     self._iterate()
-                    wake = min((v.streams.next_due() for v in self.vehicles.values()),
-                               default=math.inf)
+                    wake = self._next_wake()
                 self.busy_s += time.monotonic() - t0
-                timeout = max(0.0, min(0.002, wake - time.monotonic()))
+                # sleep until something is due: a stream, a physics step, a delayed datagram,
+                # a mission re-request -- or a datagram arrives (select wakes on it)
+                timeout = min(MAX_SLEEP_S, max(0.0, wake - time.monotonic()))
+                self.wakeups += 1
                 try:
-                    select.select(list(self.endpoints.values()), [], [], timeout)
+                    select.select(socks, [], [], timeout)
                 except (OSError, ValueError):
                     if self._stop.is_set():
                         break
@@ -192,6 +210,40 @@ class Simulation:
             log.exception("the simulation thread stopped")
             raise
 
+    def active(self) -> bool:
+        """Something moves or someone listens: physics then runs at dt.  Otherwise (no
+        client, every vehicle disarmed and at rest, no brick carried) nothing can change but
+        the battery's linear drain, so the clock is caught up in one step per wake-up."""
+        if any(ep_has_peers(ep) for ep in self.endpoints.values()):
+            return True
+        for v in self.vehicles.values():
+            if v.armed or v.pending_grip is not None or any(abs(x) > 1e-9 for x in v.velocity) \
+                    or abs(getattr(v.dyn, "yaw_speed", 0.0)) > 1e-9:
+                return True
+            if v.kind == "uav" and not v.dyn.on_ground:
+                return True
+        return any(b.state == "carried" or b.holders for b in self.world.bricks.values())
+
+    def _next_wake(self) -> float:
+        """Wall time (monotonic) of the next thing due."""
+        now = time.monotonic()
+        speedup = self.clock.speedup
+        if self._active:
+            wake = now + max(0.0, self._t + self.dt - self.clock.now()) / speedup
+        else:
+            wake = now + IDLE_STEP_WALL_S
+        for v in self.vehicles.values():
+            if ep_has_peers(v.endpoint):
+                wake = min(wake, v.streams.next_due())
+            up = v.mission.upload
+            if up is not None:
+                wake = min(wake, up.deadline)
+        for ep in self.endpoints.values():
+            for heap in (ep._delayed_in, ep._delayed_out):
+                if heap:
+                    wake = min(wake, heap[0][0])
+        return wake
+
     def _iterate(self) -> None:
         for port, ep in self.endpoints.items():
             msgs = ep.receive()
@@ -199,12 +251,16 @@ class Simulation:
                 for v in self._by_endpoint[port]:
                     v.handle(m)
         target = self.clock.now()
-        steps = 0
-        while self._t + self.dt <= target and steps < 50:
-            self._step(self._t + self.dt, self.dt)
-            steps += 1
-        if steps == 50:           # far behind (a stall): do not try to catch up in small steps
-            self._step(target, max(self.dt, target - self._t))
+        self._active = self.active()
+        if self._active:
+            steps = 0
+            while self._t + self.dt <= target and steps < 50:
+                self._step(self._t + self.dt, self.dt)
+                steps += 1
+            if steps == 50:       # far behind (a stall): do not try to catch up in small steps
+                self._step(target, max(self.dt, target - self._t))
+        elif target > self._t:    # at rest: one step to now (see active())
+            self._step(target, target - self._t)
         now_wall = time.monotonic()
         for v in self.vehicles.values():
             if ep_has_peers(v.endpoint):
@@ -220,7 +276,18 @@ class Simulation:
         kinds = {v.id: v.kind == "ugv" for v in self.vehicles.values()}
         for agent in self.world.update(t, grips, kinds):
             self._gripper_changed(agent)
-        self.world.track_separation({v.id: v.position for v in self.vehicles.values()})
+        if t >= self._next_over:
+            self.world.track_over(t, grips)
+            self._next_over = t + OVER_PERIOD_S
+        for v in self.vehicles.values():
+            v.grip_step(t)
+        for c in self.world.track_separation({v.id: v.position for v in self.vehicles.values()},
+                                             t):
+            # a collision ends the run: both vehicles are lost (as a `die` fault)
+            self.collision = self.collision or c
+            log.warning("collision: %s and %s %.2f m apart at t=%.1f", c.a, c.b, c.distance_m, t)
+            for agent in (c.a, c.b):
+                self.faults.die.setdefault(agent, t)
         self._t = t
         self.steps += 1
 

@@ -23,6 +23,7 @@ from sitl_mock.realism import Disturbances, Realism
 from sitl_mock.rover import Rover
 from sitl_mock.signing import VehicleSigning
 from sitl_mock.streams import StreamTable
+from sitl_mock.timings import Drawer, Timings
 
 log = logging.getLogger(__name__)
 
@@ -41,7 +42,8 @@ class Vehicle:
     """A multicopter or rover speaking MAVLink as PX4 or ArduPilot would."""
 
     def __init__(self, config: AgentConfig, flavour: str, clock, world, faults: Faults,
-                 endpoint: Endpoint, geo: Geo, realism: Realism | None = None):
+                 endpoint: Endpoint, geo: Geo, realism: Realism | None = None,
+                 timings: Timings | None = None):
         self.config = config
         self.realism = r = realism if realism is not None else Realism.ideal()
         self.dist = Disturbances(r, config.system_id)
@@ -97,6 +99,8 @@ class Vehicle:
         self.cells = 4 if self.kind == "uav" else 3
         self._low_warned = False
         self.gripper_state = 0
+        self.timing = Drawer(timings or Timings(), world.mission.timing, self.system_id)
+        self.pending_grip: list | None = None     # [grab, locate_s, cycle start, cycle_s]
         self.hold_point = self.home
         self.hold_yaw = yaw0
         self.setpoint: Target | None = None
@@ -430,6 +434,34 @@ class Vehicle:
         return ACCEPTED
 
     def gripper_action(self, instance: int, grab: bool) -> None:
+        """Start a grab or release.  It acts at once unless the timings give it a cycle (the
+        UGV arm) or a grab must first locate the brick below (sitl_mock/timings.py); the
+        gripper state then changes when the cycle ends (grip_step)."""
+        cycle = self.timing.grip_cycle(self.kind, grab)
+        locate = self.timing.locate() if grab else 0.0
+        if cycle > 0 or locate > 0:
+            self.pending_grip = [grab, locate, None, cycle]
+            return
+        self.pending_grip = None
+        self._grip_now(grab)
+
+    def grip_step(self, t: float) -> None:
+        """Finish a pending grab/release: the locate phase (over a pile brick for its locate
+        time; nothing below: no wait, the grab closes on nothing), then the cycle."""
+        pg = self.pending_grip
+        if pg is None or not self.alive:
+            return
+        grab, locate, started, cycle = pg
+        if started is None:
+            over = self.world.over_for(self.id, t)
+            if locate > 0 and over is not None and over < locate:
+                return
+            pg[2] = started = t
+        if t >= started + cycle:
+            self.pending_grip = None
+            self._grip_now(grab)
+
+    def _grip_now(self, grab: bool) -> None:
         t = self.clock.now()
         if grab:
             reach = self.config.arm.reach_height if (self.kind == "ugv" and self.config.arm) else None

@@ -92,6 +92,16 @@ class SlotReport:
     placed_by: tuple[str, ...]
 
 
+@dataclass(frozen=True)
+class Collision:
+    a: str
+    b: str
+    t: float                                  # sim time
+    distance_m: float
+    radius_m: float                           # the collision radius of the pair
+    where: tuple[float, float, float]         # midpoint, mission ENU
+
+
 @dataclass
 class WorldReport:
     slots: list[SlotReport]
@@ -104,6 +114,11 @@ class WorldReport:
     ok: bool
     fence_breaches: list[dict] = field(default_factory=list)   # vehicle, t, position, ...
     signing: dict[str, dict[str, int]] = field(default_factory=dict)  # agent -> counts
+    collisions: list[Collision] = field(default_factory=list)
+    min_nonpartner_separation_m: float | None = None
+    pair_min_nonpartner: dict[str, float] = field(default_factory=dict)
+    min_separation_required_m: float | None = None
+    nonpartner_min_at: dict[str, tuple] = field(default_factory=dict)   # pair -> (t, pos a, pos b)
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -113,7 +128,7 @@ class World:
     """Bricks and grippers; called from the simulation thread only (holds no lock itself)."""
 
     def __init__(self, mission: Mission, gripper_failure_p: float = 0.0, seed: int = 0,
-                 faults=None):
+                 faults=None, collision_radius_m: float | None = None):
         self.mission = mission
         self.grab_misses = dict(getattr(faults, "grab_misses", {}) or {})
         self.drop_p_per_s = float(getattr(faults, "drop_p_per_s", 0.0) or 0.0)
@@ -130,6 +145,15 @@ class World:
         self.events: list[tuple[float, str, str]] = []   # (t, kind, text)
         self.fence_breaches: list[dict] = []              # filled by sitl_mock.fence
         self.signing: dict[str, dict[str, int]] = {}      # agent -> sitl_mock.signing counts
+        self.over: dict[str, tuple[str, float]] = {}     # agent -> (pile brick below, since)
+        self.min_sep_m = mission.min_separation_m
+        self.radii = {a.id: a.radius_m for a in mission.agents}
+        self.collision_radius_m = collision_radius_m     # None: the two vehicles' radii
+        self.collisions: list[Collision] = []
+        self.collided: set[str] = set()
+        self.episodes: dict[str, list] = {}              # pair -> [min d, carried together]
+        self.pair_nonpartner: dict[str, float] = {}
+        self.nonpartner_at: dict[str, tuple] = {}        # pair -> (t, position a, position b)
         for colour in sorted(geometry.brick_counts(mission)):
             count = geometry.pile_size(mission, colour)       # the wall's need + spares
             bt = mission.bricks[colour]
@@ -350,8 +374,48 @@ class World:
         ux, uy = b.axis()
         return (b.centre[0] + off * ux, b.centre[1] + off * uy)
 
-    def track_separation(self, positions: dict[str, tuple[float, float, float]]) -> None:
+    # --- locate: how long each vehicle has been over a pile brick ------------------------
+    def track_over(self, t: float, grips: dict[str, tuple[tuple[float, float, float], float]]
+                   ) -> None:
+        """Note, per vehicle, the pile brick whose free grip point its gripping point is over
+        (horizontally within GRAB_XY_TOL) and since when."""
+        for agent, (p, _yaw) in grips.items():
+            brick = None
+            for b in self.bricks.values():
+                if b.state != "pile" or abs(b.centre[0] - p[0]) > b.length or \
+                        abs(b.centre[1] - p[1]) > b.length:
+                    continue
+                taken = set(b.holders.values())
+                if any(off not in taken and math.hypot(p[0] - gp[0], p[1] - gp[1]) <= GRAB_XY_TOL
+                       for off, gp in zip(geometry.grip_offsets(b.length, b.carriers),
+                                          b.grip_points())):
+                    brick = b.id
+                    break
+            cur = self.over.get(agent)
+            if brick is None:
+                self.over.pop(agent, None)
+            elif cur is None or cur[0] != brick:
+                self.over[agent] = (brick, t)
+
+    def over_for(self, agent: str, t: float) -> float | None:
+        """Seconds `agent` has been over the pile brick below it (None: over none)."""
+        cur = self.over.get(agent)
+        return None if cur is None else t - cur[1]
+
+    def partners(self, a: str, b: str) -> bool:
+        """Whether a and b grip the same brick right now (carrying a joint brick)."""
+        ga, gb = self.grippers.get(a), self.grippers.get(b)
+        return ga is not None and gb is not None and ga.brick is not None and ga.brick == gb.brick
+
+    def track_separation(self, positions: dict[str, tuple[float, float, float]],
+                         t: float = 0.0) -> list["Collision"]:
+        """Update the separation records; returns the collisions that happened now.
+
+        Non-partner separation: a close approach (an episode below min_separation_m) in which
+        the pair carried a brick together at some point is theirs to have; every other
+        approach counts."""
         ids = sorted(positions)
+        new: list[Collision] = []
         for i, a in enumerate(ids):
             for b in ids[i + 1:]:
                 d = math.dist(positions[a], positions[b])
@@ -360,6 +424,43 @@ class World:
                     self.pair_min[key] = d
                 if self.min_separation is None or d < self.min_separation:
                     self.min_separation = d
+                ep = self.episodes.get(key)
+                if d < self.min_sep_m:
+                    if ep is None:
+                        ep = self.episodes[key] = [d, False, t, positions[a], positions[b]]
+                    if d < ep[0]:
+                        ep[0], ep[2], ep[3], ep[4] = d, t, positions[a], positions[b]
+                    ep[1] = ep[1] or self.partners(a, b)
+                else:
+                    if ep is not None:
+                        self._close_episode(key)
+                    self._nonpartner(key, d, t, positions[a], positions[b])
+                limit = self.collision_radius(a, b)
+                if d < limit and key not in self.collided:
+                    mid = tuple(round((positions[a][k] + positions[b][k]) / 2, 3) for k in range(3))
+                    c = Collision(a, b, round(t, 3), round(d, 3), round(limit, 3), mid)
+                    self.collided.add(key)
+                    self.collisions.append(c)
+                    self.events.append((t, "collision", f"{a} and {b} {d:.2f} m apart at "
+                                        f"{mid} (collision radius {limit:.2f} m)"))
+                    new.append(c)
+        return new
+
+    def collision_radius(self, a: str, b: str) -> float:
+        if self.collision_radius_m is not None:
+            return self.collision_radius_m
+        return self.radii.get(a, 0.5) + self.radii.get(b, 0.5)
+
+    def _nonpartner(self, key: str, d: float, t: float, pa, pb) -> None:
+        if key not in self.pair_nonpartner or d < self.pair_nonpartner[key]:
+            self.pair_nonpartner[key] = d
+            self.nonpartner_at[key] = (round(t, 3), tuple(round(v, 3) for v in pa),
+                                       tuple(round(v, 3) for v in pb))
+
+    def _close_episode(self, key: str) -> None:
+        d, joint, t, pa, pb = self.episodes.pop(key)
+        if not joint:
+            self._nonpartner(key, d, t, pa, pb)
 
     # --- report ---------------------------------------------------------------------
     def report(self) -> WorldReport:
@@ -394,11 +495,20 @@ class World:
         missing = [s.id for s in slots if not s.placed]
         extra = sorted(b.id for b in resting if b.id not in taken)
         dropped = sorted(b.id for b in self.bricks.values() if b.state == "dropped")
-        ok = (not missing and not extra and not dropped
+        nonpartner = dict(self.pair_nonpartner)
+        at = dict(self.nonpartner_at)
+        for key, (d, joint, t, pa, pb) in self.episodes.items():      # approaches still open
+            if not joint and d < nonpartner.get(key, math.inf):
+                nonpartner[key], at[key] = d, (round(t, 3), pa, pb)
+        ok = (not missing and not extra and not dropped and not self.collisions
               and all(s.error_m is not None and s.error_m <= PLACE_TOL and s.support_order_ok
                       and s.yaw_error_deg <= YAW_TOL_DEG for s in slots))
         return WorldReport(slots, missing, extra, dropped,
                            None if self.min_separation is None else round(self.min_separation, 3),
                            {k: round(v, 3) for k, v in sorted(self.pair_min.items())},
                            PLACE_TOL, ok, [dict(b) for b in self.fence_breaches],
-                           {a: dict(c) for a, c in sorted(self.signing.items())})
+                           {a: dict(c) for a, c in sorted(self.signing.items())},
+                           list(self.collisions),
+                           round(min(nonpartner.values()), 3) if nonpartner else None,
+                           {k: round(v, 3) for k, v in sorted(nonpartner.items())},
+                           self.min_sep_m, dict(sorted(at.items())))

@@ -268,15 +268,23 @@ def test_summary_of_an_incomplete_run_says_so():
 
 # --- the board ---------------------------------------------------------------------------
 
-def test_claims_keep_non_partners_apart_and_let_partners_share():
+def test_leases_keep_non_partners_apart_and_let_partners_share():
+    from executive.airspace import Lease, disc
     b = Board()
-    assert b.claim("uav1", (0.3, 0.0), "B1.1")
-    assert not b.claim("uav2", (0.8, 0.0), "B1.2")           # too close, another brick
-    assert b.in_the_way("uav1", (0.3, 0.0), "B1.4")           # uav2 wants it: make way
-    b.free("uav1")
-    assert b.claim("uav2", (0.8, 0.0), "B1.2")
-    b.free("uav2")
-    assert b.claim("uav1", (1.3, 0.0), "B1.3") and b.claim("uav2", (2.5, 0.0), "B1.3")
+    air = b.airspace
+
+    def at(holder, x, group=None):
+        return (Lease(holder, disc((x, 0.0), 0.2), (3.9, 4.1), f"at {x}", group),)
+    assert air.request("uav1", at("uav1", 0.3), 1.0)
+    assert not air.request("uav2", at("uav2", 1.5), 2.0)          # 1.2 m apart: too close
+    assert air.blockers("uav2") == [("uav1", "at 0.3")]
+    air.keep_only("uav1", [])
+    assert air.request("uav2", at("uav2", 1.5), 2.0)
+    air.keep_only("uav2", [])
+    # joint partners of one brick: granted together, never in conflict with each other
+    assert not air.request("uav1", at("uav1", 1.3, "B1.3"), 3.0, group="B1.3", members=("uav2",))
+    assert air.request("uav2", at("uav2", 2.5, "B1.3"), 3.0, group="B1.3", members=("uav1",))
+    assert air.granted("uav1", at("uav1", 1.3, "B1.3"))
 
 
 def test_rendezvous_completes_when_all_members_arrive():

@@ -1,0 +1,253 @@
+"""Airspace leases: the separation guarantee of the executive (docs/executive.md,
+"Separation").
+
+A lease is a region of space — a 2-D shape (a union of capsules, planner/zones.py) times an
+altitude band — that one vehicle may occupy.  The Airspace grants a lease only if it is at
+least `min_separation_m` (3-D) away from every lease another vehicle holds, and a vehicle
+moves only inside the leases it holds (the shapes and bands carry its tracking tolerance), so
+any two vehicles are at least min_separation_m apart at every instant, whatever the timing.
+Leases of joint partners of one brick (the same `group`) never conflict with each other.
+
+Grants follow the plan: a request waits while it conflicts with a pending request of
+another vehicle whose action is planned earlier (`priority`, the planned start), and a
+vehicle that waits while holding a lease that such an earlier request needs is asked to
+make way (`must_yield`).  Pure bookkeeping: no I/O, no clock.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from functools import cached_property
+
+from planner.zones import Capsule, Shape, gap
+
+Point = tuple[float, float]
+GROUND_BAND_TOP_M = 1.0      # a UGV with its arm, and a UAV standing on the ground, fit below
+TRACK_XY_M = 0.2             # horizontal tracking tolerance of holds, columns and transits
+TOL_Z_M = 0.1                # vertical tracking tolerance of a UAV (band half-height)
+
+
+@dataclass(frozen=True)
+class Lease:
+    holder: str
+    shape: Shape
+    band: tuple[float, float]       # (lowest, highest) centre altitude, m
+    what: str                        # for the log: "transit to (x, y) at 5.5 m", "work pile:red"
+    group: str | None = None         # joint brick: partners' leases never conflict
+
+    @cached_property
+    def box(self) -> tuple[float, float, float, float]:
+        """Horizontal bounding box (x0, y0, x1, y1) of the shape."""
+        return (min(min(c.a[0], c.b[0]) - c.r for c in self.shape),
+                min(min(c.a[1], c.b[1]) - c.r for c in self.shape),
+                max(max(c.a[0], c.b[0]) + c.r for c in self.shape),
+                max(max(c.a[1], c.b[1]) + c.r for c in self.shape))
+
+    def closer_than(self, other: "Lease", d: float) -> bool:
+        """distance(other) < d, with a cheap bounding-box test first."""
+        gz = max(0.0, other.band[0] - self.band[1], self.band[0] - other.band[1])
+        if gz >= d:
+            return False
+        a, b = self.box, other.box
+        gx = max(0.0, b[0] - a[2], a[0] - b[2])
+        gy = max(0.0, b[1] - a[3], a[1] - b[3])
+        if gx * gx + gy * gy + gz * gz >= d * d:
+            return False
+        return self.distance(other) < d
+
+    def distance(self, other: "Lease") -> float:
+        """Least 3-D distance between any point of one and any point of the other."""
+        gh = max(0.0, gap(self.shape, other.shape))
+        gz = max(0.0, other.band[0] - self.band[1], self.band[0] - other.band[1])
+        return math.hypot(gh, gz)
+
+
+def disc(p: Point, r: float) -> Shape:
+    return (Capsule((p[0], p[1]), (p[0], p[1]), r),)
+
+
+def path(a: Point, b: Point, r: float) -> Shape:
+    return (Capsule((a[0], a[1]), (b[0], b[1]), r),)
+
+
+@dataclass
+class Request:
+    holder: str
+    leases: tuple[Lease, ...]
+    priority: float | None           # planned start of the action; None: making way (no order)
+    group: str | None = None         # joint request: granted with all members' at once
+    members: frozenset[str] = frozenset()
+    since: float = 0.0
+    checked: int = -1                # Airspace.version of the last refusal
+
+
+@dataclass
+class Airspace:
+    min_separation_m: float = 1.5
+    margin_m: float = TRACK_XY_M     # horizontal tracking tolerance (holds/transits widened by it)
+    tol_z_m: float = TOL_Z_M
+    held: dict[str, list[Lease]] = field(default_factory=dict)
+    pending: dict[str, Request] = field(default_factory=dict)
+    # where work may happen (every zone, from the ground to the top cruise altitude): a
+    # vehicle that makes way parks clear of these, so parked vehicles never block work
+    work_areas: list[Lease] = field(default_factory=list)
+    bounds: tuple[float, float, float, float] | None = None   # park spots inside (x0, y0, x1, y1)
+    version: int = 0           # changes whenever a lease or a request does (for caching)
+
+    def conflicts(self, a: Lease, b: Lease) -> bool:
+        if a.holder == b.holder or (a.group is not None and a.group == b.group):
+            return False
+        return a.closer_than(b, self.min_separation_m - 1e-9)
+
+    # -- holding ---------------------------------------------------------------------------
+    def hold_initial(self, lease: Lease) -> list[str]:
+        """Where a vehicle is at the start (granted unconditionally); returns the holders
+        it already conflicts with (a team placed too close: the guarantee does not hold)."""
+        clash = sorted({g.holder for h, ls in self.held.items() if h != lease.holder
+                        for g in ls if self.conflicts(lease, g)})
+        self.held.setdefault(lease.holder, []).append(lease)
+        self.version += 1
+        return clash
+
+    def leases_of(self, holder: str) -> list[Lease]:
+        return list(self.held.get(holder, []))
+
+    def keep_only(self, holder: str, keep: list[Lease]) -> None:
+        """Release every lease of `holder` but `keep` (which must be a subset of what it
+        holds or lie inside it: shrinking never creates a conflict)."""
+        self.held[holder] = list(keep)
+        self.version += 1
+
+    # -- requesting ------------------------------------------------------------------------
+    def request(self, holder: str, leases: tuple[Lease, ...], priority: float | None,
+                now: float = 0.0, group: str | None = None,
+                members: tuple[str, ...] = ()) -> bool:
+        """Ask for `leases` (in addition to what `holder` holds); True once granted.
+        Idempotent: call again every tick while waiting."""
+        r = self.pending.get(holder)
+        if r is None or r.leases != leases or r.priority != priority:
+            r = self.pending[holder] = Request(holder, leases, priority, group,
+                                               frozenset(members) | {holder}, now)
+            self.version += 1
+        if r.checked == self.version:
+            return False                 # refused before, and nothing changed since
+        if group is not None:
+            team = [self.pending.get(m) for m in r.members]
+            if any(q is None or q.group != group for q in team):
+                r.checked = self.version
+                return False
+        else:
+            team = [r]
+        if self.blockers_of(team):
+            r.checked = self.version
+            return False
+        for q in team:
+            self.held.setdefault(q.holder, []).extend(q.leases)
+            del self.pending[q.holder]
+        self.version += 1
+        return holder not in self.pending
+
+    def granted(self, holder: str, leases: tuple[Lease, ...]) -> bool:
+        """True when `leases` are held (a partner's call may have granted them)."""
+        have = self.held.get(holder, [])
+        return holder not in self.pending and all(lease in have for lease in leases)
+
+    def withdraw(self, holder: str) -> None:
+        if self.pending.pop(holder, None) is not None:
+            self.version += 1
+
+    def blockers_of(self, team: list[Request]) -> list[tuple[str, str]]:
+        """(holder, what) of every lease or earlier request that keeps `team` waiting."""
+        members = set().union(*(q.members for q in team))
+        out: list[tuple[str, str]] = []
+        for q in team:
+            for lease in q.leases:
+                for other, granted in self.held.items():
+                    if other in members:
+                        continue
+                    out += [(other, g.what) for g in granted if self.conflicts(lease, g)]
+                if q.priority is None:
+                    continue
+                for other, p in self.pending.items():
+                    if other in members or not _before(p, q):
+                        continue
+                    if any(self.conflicts(lease, x) for x in p.leases):
+                        out.append((other, f"its earlier request for {p.leases[0].what}"))
+        return sorted(set(out))
+
+    def blockers(self, holder: str) -> list[tuple[str, str]]:
+        r = self.pending.get(holder)
+        if r is None:
+            return []
+        team = [self.pending[m] for m in r.members if m in self.pending] or [r]
+        return self.blockers_of(team)
+
+    def must_yield(self, holder: str) -> Request | None:
+        """The earliest pending request of another vehicle (planned before `holder`'s own
+        pending request, if any) that a lease of `holder` blocks."""
+        mine = self.pending.get(holder)
+        if mine is None or mine.priority is None:
+            mine = Request(holder, (), math.inf)
+        best = None
+        for other, r in self.pending.items():
+            if other == holder or holder in r.members or not _before(r, mine):
+                continue
+            if any(self.conflicts(x, g) for x in r.leases for g in self.held.get(holder, [])):
+                if best is None or _before(r, best):
+                    best = r
+        return best
+
+    def free_spot(self, holder: str, lease: Lease, park: bool = False) -> bool:
+        """Whether `lease` conflicts with no lease held by others; for a park spot also
+        with no pending request of another vehicle and no work area."""
+        for other, granted in self.held.items():
+            if other != holder and any(self.conflicts(lease, g) for g in granted):
+                return False
+        if not park:
+            return True
+        if self.bounds is not None:
+            x0, y0, x1, y1 = self.bounds
+            if not all(x0 <= c.a[0] <= x1 and y0 <= c.a[1] <= y1 for c in lease.shape):
+                return False
+        for other, r in self.pending.items():
+            if other != holder and any(self.conflicts(lease, x) for x in r.leases):
+                return False
+        return not any(lease.closer_than(w, self.min_separation_m - 1e-9)
+                       for w in self.work_areas)
+
+    def violations(self) -> list[tuple[str, str, float]]:
+        """Pairs of held leases of different vehicles that conflict (always empty unless the
+        initial positions already did): (holder a, holder b, distance)."""
+        out = []
+        items = [(h, lease) for h, ls in self.held.items() for lease in ls]
+        for i, (h1, l1) in enumerate(items):
+            for h2, l2 in items[i + 1:]:
+                if h1 != h2 and self.conflicts(l1, l2):
+                    out.append((h1, h2, l1.distance(l2)))
+        return out
+
+
+def airspace_of(zones, configs: dict) -> Airspace:
+    """The lease table of a mission (zones: planner.zones.ZoneModel; configs: agent id ->
+    AgentConfig): its separation, its zones as work areas (up to the
+    highest cruise altitude) and the area park spots may lie in (zones and homes + 3 m)."""
+    top = max((c.cruise_altitude for c in configs.values() if c.type == "uav"), default=1.0)
+    areas = [Lease("", z.shape, (0.0, top + TOL_Z_M), z.id) for z in zones.zones]
+    xs = [c.a[0] for z in zones.zones for c in z.shape] + [c.b[0] for z in zones.zones
+                                                          for c in z.shape]
+    ys = [c.a[1] for z in zones.zones for c in z.shape] + [c.b[1] for z in zones.zones
+                                                          for c in z.shape]
+    xs += [c.home[0] for c in configs.values()]
+    ys += [c.home[1] for c in configs.values()]
+    return Airspace(zones.min_separation_m, work_areas=areas,
+                    bounds=(min(xs) - 3, min(ys) - 3, max(xs) + 3, max(ys) + 3))
+
+
+def _before(p: Request, q: Request) -> bool:
+    """Plan order of two requests: planned start, then holder id (ties are broken, so of
+    two vehicles blocking each other exactly one makes way).  Making-way requests (no
+    priority) are in no order."""
+    if p.priority is None or q.priority is None:
+        return False
+    return (p.priority, p.holder) < (q.priority, q.holder)
