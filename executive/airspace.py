@@ -80,6 +80,61 @@ class Request:
     members: frozenset[str] = frozenset()
     since: float = 0.0
     checked: int = -1                # Airspace.version of the last refusal
+    use: str | None = None           # the zone use it is for ("B1.4/place"; see ZoneTurns)
+
+
+def use_key(brick: str, action: str) -> str:
+    """The zone use an action belongs to: GP and PU use the pick zones, GW and PD the
+    place zones (planner/zones.py, ZoneModel.held)."""
+    return f"{brick}/{'pick' if action in ('GP', 'PU') else 'place'}"
+
+
+@dataclass
+class ZoneTurns:
+    """The plan's order of zone use, as plain data a fold over grant/release events
+    rebuilds: per zone, the uses (a brick's pick or place, by all its carriers) in
+    planned order; a use may be granted only once every earlier use of each of its zones
+    has been released by all its users.  Grants therefore follow releases only: a late,
+    lost or repeated message can delay a grant, never let two uses of a zone overlap."""
+
+    queue: dict[str, list[str]] = field(default_factory=dict)       # zone -> uses, in order
+    zones: dict[str, tuple[str, ...]] = field(default_factory=dict)  # use -> its zones
+    users: dict[str, frozenset[str]] = field(default_factory=dict)   # use -> agents
+    start: dict[str, float] = field(default_factory=dict)  # use -> planned start of its PU/PD
+    released: set[tuple[str, str]] = field(default_factory=set)      # (use, agent) done
+
+    @classmethod
+    def of(cls, plan, zones, released=()) -> "ZoneTurns":
+        """From a plan (planner.plan.Plan) and its mission's zone model."""
+        start: dict[str, float] = {}
+        users: dict[str, set[str]] = {}
+        for agent, entry in plan.agents.items():
+            for a in entry["actions"]:
+                if a.action not in ("PU", "PD") or a.brick not in zones.pick:
+                    continue
+                k = use_key(a.brick, a.action)
+                start[k] = min(start.get(k, math.inf), a.start_s)
+                users.setdefault(k, set()).add(agent)
+        t = cls(released=set(released))
+        for k in sorted(start, key=lambda k: (start[k], k)):
+            brick, kind = k.rsplit("/", 1)
+            t.zones[k] = zones.held(brick, "PU" if kind == "pick" else "PD")
+            t.users[k] = frozenset(users[k])
+            t.start[k] = start[k]
+            for z in t.zones[k]:
+                t.queue.setdefault(z, []).append(k)
+        return t
+
+    def done(self, use: str) -> bool:
+        return all((use, a) in self.released for a in self.users.get(use, ()))
+
+    def before(self, use: str) -> list[tuple[str, str]]:
+        """(zone, use) of every earlier use of `use`'s zones not yet released."""
+        out = []
+        for z in self.zones.get(use, ()):
+            q = self.queue[z]
+            out += [(z, j) for j in q[:q.index(use)] if not self.done(j)]
+        return out
 
 
 @dataclass
@@ -94,6 +149,7 @@ class Airspace:
     work_areas: list[Lease] = field(default_factory=list)
     bounds: tuple[float, float, float, float] | None = None   # park spots inside (x0, y0, x1, y1)
     version: int = 0           # changes whenever a lease or a request does (for caching)
+    turns: ZoneTurns = field(default_factory=ZoneTurns)    # the plan's order of zone use
 
     def conflicts(self, a: Lease, b: Lease) -> bool:
         if a.holder == b.holder or (a.group is not None and a.group == b.group):
@@ -122,13 +178,17 @@ class Airspace:
     # -- requesting ------------------------------------------------------------------------
     def request(self, holder: str, leases: tuple[Lease, ...], priority: float | None,
                 now: float = 0.0, group: str | None = None,
-                members: tuple[str, ...] = ()) -> bool:
+                members: tuple[str, ...] = (), use: str | None = None) -> bool:
         """Ask for `leases` (in addition to what `holder` holds); True once granted.
-        Idempotent: call again every tick while waiting."""
+        `use`: the zone use the leases are for (granted only in its turn, ZoneTurns).
+        Idempotent: call again every tick while waiting.  A zone use ranks by the planned
+        start of its PU/PD (so requests rank as their turns do)."""
+        if use is not None and priority is not None and use in self.turns.start:
+            priority = self.turns.start[use]
         r = self.pending.get(holder)
-        if r is None or r.leases != leases or r.priority != priority:
+        if r is None or r.leases != leases or r.priority != priority or r.use != use:
             r = self.pending[holder] = Request(holder, leases, priority, group,
-                                               frozenset(members) | {holder}, now)
+                                               frozenset(members) | {holder}, now, use=use)
             self.version += 1
         if r.checked == self.version:
             return False                 # refused before, and nothing changed since
@@ -157,11 +217,27 @@ class Airspace:
         if self.pending.pop(holder, None) is not None:
             self.version += 1
 
+    def release_use(self, use: str, holder: str) -> None:
+        """`holder` is done with the zones of `use` (its leases there are given back)."""
+        if (use, holder) not in self.turns.released:
+            self.turns.released.add((use, holder))
+            self.version += 1
+
+    def follow(self, plan, zones) -> None:
+        """Take the order of zone use from `plan` (again after a re-plan: what was
+        released stays released)."""
+        self.turns = ZoneTurns.of(plan, zones, self.turns.released)
+        self.version += 1
+
     def blockers_of(self, team: list[Request]) -> list[tuple[str, str]]:
         """(holder, what) of every lease or earlier request that keeps `team` waiting."""
         members = set().union(*(q.members for q in team))
         out: list[tuple[str, str]] = []
         for q in team:
+            if q.use is not None:
+                out += [(",".join(sorted(self.turns.users.get(j, ()))),
+                         f"{z} for {j}, its turn before {q.use}")
+                        for z, j in self.turns.before(q.use)]
             for lease in q.leases:
                 for other, granted in self.held.items():
                     if other in members:
@@ -228,10 +304,11 @@ class Airspace:
         return out
 
 
-def airspace_of(zones, configs: dict) -> Airspace:
+def airspace_of(zones, configs: dict, plan=None) -> Airspace:
     """The lease table of a mission (zones: planner.zones.ZoneModel; configs: agent id ->
     AgentConfig): its separation, its zones as work areas (up to the
-    highest cruise altitude) and the area park spots may lie in (zones and homes + 3 m)."""
+    highest cruise altitude), the area park spots may lie in (zones and homes + 3 m) and,
+    given the plan, its order of zone use."""
     top = max((c.cruise_altitude for c in configs.values() if c.type == "uav"), default=1.0)
     areas = [Lease("", z.shape, (0.0, top + TOL_Z_M), z.id) for z in zones.zones]
     xs = [c.a[0] for z in zones.zones for c in z.shape] + [c.b[0] for z in zones.zones
@@ -240,8 +317,11 @@ def airspace_of(zones, configs: dict) -> Airspace:
                                                           for c in z.shape]
     xs += [c.home[0] for c in configs.values()]
     ys += [c.home[1] for c in configs.values()]
-    return Airspace(zones.min_separation_m, work_areas=areas,
-                    bounds=(min(xs) - 3, min(ys) - 3, max(xs) + 3, max(ys) + 3))
+    air = Airspace(zones.min_separation_m, work_areas=areas,
+                   bounds=(min(xs) - 3, min(ys) - 3, max(xs) + 3, max(ys) + 3))
+    if plan is not None:
+        air.turns = ZoneTurns.of(plan, zones)
+    return air
 
 
 def _before(p: Request, q: Request) -> bool:

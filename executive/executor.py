@@ -67,7 +67,7 @@ class Executive:
         self.links = links
         self.log = log
         self.say = say
-        board = Board(airspace=airspace_of(zones, configs)) if zones else Board()
+        board = Board(airspace=airspace_of(zones, configs, plan)) if zones else Board()
         self.ctx = Context(board, log, configs, dict(brick_heights or {}), zones=zones,
                            locate_s=locate_s)
         self.runners = (runner_factory or build_runners)(plan, configs, links, self.ctx)

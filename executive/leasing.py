@@ -8,13 +8,14 @@ from __future__ import annotations
 import math
 from typing import Callable, Iterator
 
-from executive.airspace import Airspace, Lease, Request
+from executive.airspace import Airspace, Lease, Request, use_key
 from executive.runner import action_timeout
 from planner.zones import inside
 
 FINISH_WAIT_S = 300.0     # waiting for the way home (others are still working)
 PARK_STEP_M = 0.5         # park spots are tried this far apart on the way home
 PARK_RINGS_M = (1.5, 3.0, 4.5, 6.0, 8.0, 10.0)   # and on rings around where the vehicle is
+VACATE_IDLE_S = 8.0       # planned idle at a work area from which a vehicle parks clear of it
 
 
 class Leasing:
@@ -53,9 +54,10 @@ class Leasing:
     def check_inside(self, p, slack: float = 0.0) -> None:
         """Log (once per action) a setpoint or position outside every lease held: the
         protocol's own check that the vehicle moves only inside its leases."""
-        if p is None:
+        held = self.air.held.get(self.id, [])
+        if p is None or not held:         # nothing held (before the start, after a re-plan)
             return
-        for lease in self.air.held.get(self.id, []):
+        for lease in held:
             if inside(lease.shape, p[:2], slack + 1e-6) and \
                     lease.band[0] - slack - 1e-6 <= p[2] <= lease.band[1] + slack + 1e-6:
                 return
@@ -63,20 +65,25 @@ class Leasing:
         if getattr(self, "_outside_logged", None) != key:
             self._outside_logged = key
             self.log("lease_violation", f"at ({p[0]:.2f}, {p[1]:.2f}, {p[2]:.2f}) outside "
-                     + ("; ".join(x.what for x in self.air.held.get(self.id, [])) or "nothing"))
+                     + "; ".join(x.what for x in held))
 
     def keep(self, *leases: Lease) -> None:
         self.air.keep_only(self.id, list(leases))
 
+    def done_with_zone(self, a) -> None:
+        """The work leases of action `a` are given back: its zone use is released."""
+        self.air.release_use(use_key(a.brick, a.action), self.id)
+
     def acquire(self, build: Callable[[], tuple[Lease, ...]], priority: float,
-                joint: bool = True) -> Iterator:
+                joint: bool = True, use: str | None = None) -> Iterator:
         """Wait (making way for earlier requests) until the leases `build()` describes are
-        ours.  Waiting for another vehicle does not eat the action's timeout: it has its own
-        limit (the action's timeout) and fails naming what it waited for."""
+        ours (for a zone use: in its turn, executive/airspace.py ZoneTurns).  Waiting for
+        another vehicle does not eat the action's timeout: it has its own limit (the
+        action's timeout) and fails naming what it waited for."""
         air = self.air
         group, members = self.joint() if joint else (None, ())
         leases = build()
-        if air.request(self.id, leases, priority, self.now, group, members):
+        if air.request(self.id, leases, priority, self.now, group, members, use):
             return
         since, shown = self.now, None
         limit = (action_timeout(self.current, self.cfg) if self.current
@@ -102,7 +109,7 @@ class Leasing:
                 self.deadline += self.now - last
             leases = build()
             if air.granted(self.id, leases) or \
-                    air.request(self.id, leases, priority, self.now, group, members):
+                    air.request(self.id, leases, priority, self.now, group, members, use):
                 break
 
     def idle(self) -> Iterator:
@@ -114,6 +121,9 @@ class Leasing:
             return
         self._idle_seen = air.version
         req = air.must_yield(self.id)
+        if req is None and self.idles_at_work():
+            yield from self.vacate()
+            return
         if req is not None and self.can_make_way():
             found = self.park_spot(req)
             if found is not None:
@@ -127,7 +137,41 @@ class Leasing:
                 self.air.withdraw(self.id)
         yield
 
-    def park_spot(self, req: Request):
+    def idles_at_work(self) -> bool:
+        """Whether the vehicle waits for its next action in the air (or armed) next to a
+        work area while the plan has it idle for VACATE_IDLE_S or more (once per action):
+        the plan expects it out of the way meanwhile."""
+        a = self.pending
+        if a is None or self.current is not None or getattr(self, "_vacated", None) == a.id \
+                or not self.can_make_way():
+            return False
+        k = self.actions.index(a) if a in self.actions else 0
+        idle = a.start_s - (self.actions[k - 1].end_s if k > 0 else 0.0)
+        if idle < VACATE_IDLE_S:
+            return False
+        d = self.air.min_separation_m - 1e-9
+        return any(x.closer_than(w, d) for x in self.air.held.get(self.id, [])
+                   for w in self.air.work_areas)
+
+    def vacate(self) -> Iterator:
+        """Park clear of every work area (as when making way) until the next action."""
+        self._vacated = self.pending.id
+        found = self.park_spot(None)
+        if found is None:
+            yield
+            return
+        spot, (move, hold) = found
+        if not self.air.request(self.id, (move, hold), None, self.now):
+            self.air.withdraw(self.id)
+            yield
+            return
+        self.log("make_way", f"idle until {self.pending.id} (planned at "
+                 f"{self.pending.start_s:.1f} s): parks out of the work areas at "
+                 f"({spot[0]:.1f}, {spot[1]:.1f})")
+        yield from self.move_to(spot)
+        self.keep(hold)
+
+    def park_spot(self, req: Request | None):
         """The nearest spot (around here, on the way home, or home) whose hold is clear of
         every other vehicle's leases and requests and of every work area, reachable by a
         move clear of others' leases."""

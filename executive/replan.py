@@ -362,6 +362,8 @@ class Recoverer:
         board.meetings.clear()
         for holder in list(board.airspace.pending):   # requests ranked by the old plan's
             board.airspace.withdraw(holder)           # times: ask anew (leases stay)
+        if ex.ctx.zones is not None:                  # zone turns in the new plan's order
+            board.airspace.follow(plan, ex.ctx.zones)
         ex.plan = plan
         self.versions.append((t, plan))
         if self.replanner.out_dir is not None:         # every version beside its state

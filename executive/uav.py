@@ -13,7 +13,7 @@ import math
 from typing import Iterator
 
 from executive import geofence
-from executive.airspace import Lease, disc, path
+from executive.airspace import Lease, disc, path, use_key
 from executive.leasing import Leasing
 from executive.runner import STREAM_BEFORE_OFFBOARD_S, ActionFailed, Runner
 from executive.settle import SettleRule, SettleWindow, Verdict
@@ -249,8 +249,10 @@ class UavRunner(Leasing, Runner):
         group = None if solo else self.joint()[0]
         above = self.body_point((a.target[0], a.target[1], 0.0), math.radians(a.yaw_deg))
         where = ("pile " + a.colour) if kind == "pick" else ("slot of " + a.brick)
+        # partners hover over their own grip points of the brick (the grip span apart, at
+        # their own altitudes), waiting to descend together: their holds never conflict
         hold = Lease(self.id, disc(above[:2], self.air.margin_m), self.band(alt),
-                     f"hold above {where} at {alt:g} m", group)
+                     f"hold above {where} at {alt:g} m", self.joint()[0])
         yield from self.acquire(lambda: self.transit_leases(above[:2], alt, where, group)
                                 + (hold,), a.start_s, joint=not solo)
         if not self.in_air():
@@ -284,7 +286,7 @@ class UavRunner(Leasing, Runner):
             p = self.here()
             return (Lease(self.id, path(p[:2], above[:2], self.air.margin_m), self.band(p[2]),
                           f"back above {work.what[8:]}", self.joint()[0]), work)
-        yield from self.acquire(leases, a.start_s)
+        yield from self.acquire(leases, a.start_s, use=use_key(a.brick, a.action))
         moved = away()
         if moved or a.partners:
             yield from self.fly((above[0], above[1], self.here()[2]), "back")
@@ -304,6 +306,7 @@ class UavRunner(Leasing, Runner):
         self.keep(Lease(self.id, disc(self.here()[:2], self.air.margin_m),
                         self.band(self.here()[2]), "hold after " + a.action + " of " + a.brick,
                         group))
+        self.done_with_zone(a)
 
     # -- program --------------------------------------------------------------------------
     def prepare(self) -> Iterator:
@@ -311,6 +314,19 @@ class UavRunner(Leasing, Runner):
         if self.flavour == "px4" and self.actions:
             self.start_stream()          # PX4 needs setpoints before OFFBOARD
         yield
+        if self.actions and not self.in_air():
+            yield from self.take_off_at_home()
+
+    def take_off_at_home(self) -> Iterator:
+        """Every UAV with work takes off at the start, over its home, to its cruise
+        altitude: the plan's GP is the flight from there (take-off is no part of it)."""
+        alt, h = self.cfg.cruise_altitude, self.here()
+        up = Lease(self.id, disc(h[:2], self.air.margin_m), self.band(h[2], alt),
+                   f"take-off at home ({h[0]:.1f}, {h[1]:.1f}) to {alt:g} m")
+        yield from self.acquire(lambda: (up,), -math.inf, joint=False)
+        yield from self.take_off(alt)
+        self.keep(Lease(self.id, disc(self.here()[:2], self.air.margin_m), self.band(alt),
+                        f"hold over home at {alt:g} m"))
 
     def perform(self, action: Action) -> Iterator:
         self.sp_yaw = math.radians(action.yaw_deg)

@@ -7,7 +7,7 @@ import math
 from typing import Iterator
 
 from executive import geofence
-from executive.airspace import GROUND_BAND_TOP_M, Lease, disc, path
+from executive.airspace import GROUND_BAND_TOP_M, Lease, disc, path, use_key
 from executive.leasing import Leasing
 from executive.runner import STREAM_BEFORE_OFFBOARD_S, ActionFailed, Runner
 from mavlink_iface.telemetry import GRIPPER_HOLDING, GRIPPER_OPEN
@@ -65,16 +65,19 @@ class UgvRunner(Leasing, Runner):
         if a.action in ("GP", "GW") or away:       # PU/PD: back there if it made way
             work = self.work_lease(a, (goal.x, goal.y))
             yield from self.acquire(lambda: (self.drive_lease((goal.x, goal.y),
-                                                              work.what[8:]), work), a.start_s)
+                                                              work.what[8:]), work), a.start_s,
+                                    use=use_key(a.brick, a.action))
             yield from self.drive(goal)
             self.rest = (goal.x, goal.y)
             self.keep(work)
         if a.action == "PU":
             yield from self.pick_up(a)
             self.keep(self.hold_lease())
+            self.done_with_zone(a)
         elif a.action == "PD":
             yield from self.grip(False, a)
             self.keep(self.hold_lease())
+            self.done_with_zone(a)
 
     def pick_up(self, a: Action) -> Iterator:
         """Grab with the arm; a grasp not confirmed: open, and grab again, up to the

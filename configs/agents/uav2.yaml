@@ -9,10 +9,11 @@ autopilot: px4                 # px4 (default) or ardupilot
 motion:
   speed: 2.0                   # planning speed, m/s: durations are distance / speed
   v_max: 3.0                   # trajectory limits for the executive (ruckig)
-  a_max: 1.5
-  j_max: 3.0
+  a_max: 2.5                   # m/s², and jerk: within a multicopter autopilot's defaults
+  j_max: 5.0
   vz_max: 1.5
-cruise_altitude: 5.5            # distinct per UAV: vertical separation in transit
+cruise_altitude: 5.7            # distinct per UAV: layers min_separation_m + 2 x 0.1 m (the
+                                # executive's vertical tracking tolerance) apart
 cost_per_s: 1.0
 home: [0.0, -5.0, 0.0]
 setpoint_rate_hz: 20
