@@ -27,6 +27,7 @@ TRIM_MAX_AGE_S = 60.0      # a hover offset learned longer ago than this is not 
 GRASP_WAIT_S = 3.0         # for the gripper to report holding
 TAKEOFF_TOL_M = 0.3
 RETRY_CLIMB_M = 0.5        # climb before locating the brick again after a missed grasp
+STAGE_STEPS = 40           # points tried along a leg for the hold short of a busy zone
 
 
 class UavRunner(Leasing, Runner):
@@ -253,8 +254,16 @@ class UavRunner(Leasing, Runner):
         # their own altitudes), waiting to descend together: their holds never conflict
         hold = Lease(self.id, disc(above[:2], self.air.margin_m), self.band(alt),
                      f"hold above {where} at {alt:g} m", self.joint()[0])
-        yield from self.acquire(lambda: self.transit_leases(above[:2], alt, where, group)
-                                + (hold,), a.start_s, joint=not solo)
+        use = use_key(a.brick, a.action) if not a.partners or solo else None
+        way = lambda: self.transit_leases(above[:2], alt, where, group) + (hold,)  # noqa: E731
+        if use is not None and self.in_air() and self.sp is not None:
+            if self.air.request(self.id, way(), a.start_s, self.now, use=use):
+                way = None                               # its turn: granted at once
+            else:
+                self.air.withdraw(self.id)
+                yield from self.wait_short_of(a, above[:2], alt, where)
+        if way is not None:
+            yield from self.acquire(way, a.start_s, joint=not solo, use=use)
         if not self.in_air():
             yield from self.take_off(alt)
         if self.sp is None:
@@ -267,6 +276,39 @@ class UavRunner(Leasing, Runner):
             # the plan's locate phase: hover over the brick while it is found (joint partners
             # then grab within a few seconds of each other, inside the pair's grip window)
             yield from self.wait(self.ctx.locate_s)
+
+    def wait_short_of(self, a: Action, above, alt: float, where: str) -> Iterator:
+        """Not yet the turn of the target's zones: fly the leg only as far as a hold clear
+        of them (the last point of the straight leg more than min_separation_m from their
+        work areas) and wait there, not at the last work spot."""
+        z = self.ctx.zones
+        ids = set(z.held(a.brick, a.action)) if z is not None and a.brick in z.pick else set()
+        areas = [w for w in self.air.work_areas if w.what in ids]
+        p, m = self.here(), self.air.margin_m
+        d = self.air.min_separation_m - 1e-9
+
+        def clear(q) -> bool:
+            probe = Lease(self.id, disc(q, m), self.band(alt), "")
+            return not any(probe.closer_than(w, d) for w in areas)
+        if not areas or not clear(p[:2]):
+            return
+        stop = p[:2]
+        for k in range(1, STAGE_STEPS + 1):
+            q = (p[0] + k / STAGE_STEPS * (above[0] - p[0]),
+                 p[1] + k / STAGE_STEPS * (above[1] - p[1]))
+            if not clear(q):
+                break
+            stop = q
+        if math.hypot(stop[0] - p[0], stop[1] - p[1]) < 0.05 and abs(p[2] - alt) < 0.05:
+            return
+        short = f"short of {where}"
+        hold = Lease(self.id, disc(stop, m), self.band(alt), f"hold {short} at {alt:g} m")
+        yield from self.acquire(lambda: self.transit_leases(stop, alt, short) + (hold,),
+                                a.start_s, joint=False)
+        if abs(self.sp.pos[2] - alt) > 0.05:
+            yield from self.fly((self.sp.pos[0], self.sp.pos[1], alt), "climb", sync=False)
+        yield from self.fly((stop[0], stop[1], alt), "short", sync=False)
+        self.keep(hold)
 
     def lease_work(self, a: Action, kind: str) -> Iterator:
         """PU/PD: lease the work column (ground to cruise) over the target before

@@ -467,17 +467,14 @@ class World:
         resting = [b for b in self.bricks.values() if b.state == "placed"]
         used: dict[str, WorldBrick] = {}
         taken: set[str] = set()
-        for s in self.slots:
-            best = None
-            for b in resting:
-                if b.colour != s.colour or b.id in taken:
-                    continue
-                d = math.dist(b.centre, s.centre)
-                if d <= MATCH_RADIUS and (best is None or d < best[0]):
-                    best = (d, b)
-            if best:
-                used[s.id] = best[1]
-                taken.add(best[1].id)
+        # closest pairs first: a brick in its slot is never credited to an empty neighbour
+        pairs = sorted((math.dist(b.centre, s.centre), k, b.id, s.id, b)
+                       for k, s in enumerate(self.slots) for b in resting
+                       if b.colour == s.colour and math.dist(b.centre, s.centre) <= MATCH_RADIUS)
+        for _d, _k, bid, sid, b in pairs:
+            if sid not in used and bid not in taken:
+                used[sid] = b
+                taken.add(bid)
         slots = []
         for s in self.slots:
             b = used.get(s.id)

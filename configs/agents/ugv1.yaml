@@ -9,9 +9,9 @@ autopilot: px4
 motion:
   speed: 0.8                   # planning speed, m/s
   v_max: 1.2
-  a_max: 0.5
-  j_max: 1.0
-  yaw_rate_max: 0.8            # rad/s
+  a_max: 1.0                   # m/s², jerk, turn rate: a small wheeled UGV
+  j_max: 2.0
+  yaw_rate_max: 1.2            # rad/s
 cost_per_s: 0.5
 home: [-2.0, -2.0, 0.0]
 home_yaw_deg: 0
