@@ -217,6 +217,14 @@ class Airspace:
         if self.pending.pop(holder, None) is not None:
             self.version += 1
 
+    def retire(self, holder: str) -> None:
+        """`holder` is out of the team: no request, no leases, every use of its released."""
+        self.pending.pop(holder, None)
+        self.held.pop(holder, None)
+        self.turns.released |= {(u, holder) for u, who in self.turns.users.items()
+                                if holder in who}
+        self.version += 1
+
     def release_use(self, use: str, holder: str) -> None:
         """`holder` is done with the zones of `use` (its leases there are given back)."""
         if (use, holder) not in self.turns.released:

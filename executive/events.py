@@ -38,6 +38,12 @@ class Board:
     airspace: Airspace = field(default_factory=Airspace)
     positions: dict[str, tuple[float, float, float]] = field(default_factory=dict)
 
+    def free(self, agent: str) -> None:
+        """A vehicle out of the team (dead, lost, landing): its request is withdrawn, its
+        leases and zone uses are given back — the team works on without it; where it
+        lies is outside the separation guarantee (docs/executive.md, "Separation")."""
+        self.airspace.retire(agent)
+
     def ready(self, after: tuple[str, ...]) -> bool:
         return all(a in self.finished for a in after)
 

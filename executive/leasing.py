@@ -79,13 +79,15 @@ class Leasing:
         """Wait (making way for earlier requests) until the leases `build()` describes are
         ours (for a zone use: in its turn, executive/airspace.py ZoneTurns).  Waiting for
         another vehicle does not eat the action's timeout: it has its own limit (the
-        action's timeout) and fails naming what it waited for."""
+        action's timeout) on a standstill — blockers that do not change (a queue that
+        moves, others finishing their turns, restarts it) — and fails naming them."""
         air = self.air
         group, members = self.joint() if joint else (None, ())
         leases = build()
         if air.request(self.id, leases, priority, self.now, group, members, use):
             return
-        since, shown = self.now, None
+        began = since = self.now
+        shown, seen_at_limit = None, air.version
         limit = (action_timeout(self.current, self.cfg) if self.current
                  else FINISH_WAIT_S)
         seen = None
@@ -93,16 +95,19 @@ class Leasing:
             blockers = air.blockers(self.id) if air.version != seen else shown
             seen = air.version
             if blockers != shown:
+                if shown is not None and air.version != seen_at_limit:
+                    since = self.now      # the queue moved: the limit counts a standstill
+                seen_at_limit = air.version
                 shown = blockers
                 self.log("wait", f"for airspace ({'; '.join(x.what for x in leases)}): "
                          + (", ".join(f"{h} holds {w}" for h, w in blockers)
                             or "partners " + ", ".join(members)))
             if self.now - since > limit:
                 air.withdraw(self.id)
-                raise self.fail(f"waited {self.now - since:.1f} s for airspace "
+                raise self.fail(f"waited {self.now - began:.1f} s for airspace "
                                 f"({'; '.join(x.what for x in leases)}), blocked by "
                                 + (", ".join(f"{h} ({w})" for h, w in blockers) or "partners")
-                                + f" (limit {limit:.1f} s)")
+                                + f", unchanged for {self.now - since:.1f} s (limit {limit:.1f} s)")
             last = self.now
             yield from self.idle()
             if self.deadline is not None:

@@ -17,6 +17,8 @@ from ugv_iface.follower import Command, DriveLimits, PathFollower, Pose, arm_pos
 
 GRIP_WAIT_S = 3.0
 HOME_DRIVE_S = 120.0       # s the drive home may take before the UGV holds where it is
+SHRINK_STEP_M = 0.5        # a drive lease shrinks behind the UGV in steps this long
+SHRINK_TRAIL_M = 0.3       # and keeps this much of the line behind it
 
 
 class UgvRunner(Leasing, Runner):
@@ -67,7 +69,7 @@ class UgvRunner(Leasing, Runner):
             yield from self.acquire(lambda: (self.drive_lease((goal.x, goal.y),
                                                               work.what[8:]), work), a.start_s,
                                     use=use_key(a.brick, a.action))
-            yield from self.drive(goal)
+            yield from self.drive(goal, work)
             self.rest = (goal.x, goal.y)
             self.keep(work)
         if a.action == "PU":
@@ -140,15 +142,29 @@ class UgvRunner(Leasing, Runner):
         yield from self.drive(Pose(spot[0], spot[1], yaw))
         self.rest = (spot[0], spot[1])
 
-    def drive(self, goal: Pose) -> Iterator:
+    def drive(self, goal: Pose, work: Lease | None = None) -> Iterator:
         """To `goal` within the agent's drive tolerances (tolerances.drive_share of the wall's
-        slot tolerance along and across the track, drive_yaw in heading)."""
+        slot tolerance along and across the track, drive_yaw in heading).  With `work` (the
+        lease at the goal): the drive lease shrinks behind the vehicle as it goes (the rest
+        of the line, from SHRINK_TRAIL_M behind it, and `work`), so what it has passed is
+        free for others at once."""
         tol = self.cfg.tolerances
         follower = PathFollower(goal, self.limits, tol.drive_share * SLOT_TOL_M, tol.drive_yaw,
                                 tol.drive_min_speed, tol.drive_min_yaw_rate, tol.drive_attempts)
         start = self.now
+        a, b = self.rest, (goal.x, goal.y)
+        length = math.hypot(b[0] - a[0], b[1] - a[1])
+        done_m = 0.0                              # along the line, up to where it is released
         while True:
             pose = self.pose()
+            if work is not None and pose is not None and length > SHRINK_STEP_M:
+                ux, uy = (b[0] - a[0]) / length, (b[1] - a[1]) / length
+                along = (pose.x - a[0]) * ux + (pose.y - a[1]) * uy - SHRINK_TRAIL_M
+                if along - done_m >= SHRINK_STEP_M and along < length:
+                    done_m = along
+                    c = (a[0] + along * ux, a[1] + along * uy)
+                    self.keep(Lease(self.id, path(c, b, self.air.margin_m), self.ground(),
+                                    f"drive on to {work.what[8:]}"), work)
             if pose is None:
                 self.cmd = Command(0.0, 0.0)
             else:
