@@ -183,6 +183,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     r.add_argument("--speedup", type=float, default=10.0, help="mock speed-up (default 10)")
     r.add_argument("--arm", default="4,10", metavar="LO,HI", help="UGV arm cycle range, s")
     r.add_argument("--locate", default="3,8", metavar="LO,HI", help="locate range, s")
+    r.add_argument("--model", choices=("chain", "zones"), default="zones",
+                   help="planning model (default zones)")
     r.add_argument("--csv", default=None, metavar="PATH",
                    help="per-run CSV (default bench/results/separation.csv)")
     r.add_argument("--out", default=None, metavar="MD", help="e.g. docs/BENCHMARKS.md")
@@ -361,4 +363,5 @@ def cmd_separation(args: argparse.Namespace) -> int:
         raise InputError([Problem("--speedup", f"must be positive, got {args.speedup}")])
     return separation.main(args.missions, args.runs, args.seed, args.speedup,
                            _range(args.arm, "--arm"), _range(args.locate, "--locate"),
-                           args.csv or separation.DEFAULT_CSV, args.out, _command())
+                           args.csv or separation.DEFAULT_CSV, args.out, _command(),
+                           args.model)

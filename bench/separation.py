@@ -61,12 +61,13 @@ def fly_one(mission, plan, seed: int, speedup: float, arm, locate) -> Run:
                res.refused or (res.outcome.failure if res.outcome else ""), outside)
 
 
-def render(runs: list[Run], command: str, arm, locate) -> str:
+def render(runs: list[Run], command: str, arm, locate, model: str = "zones") -> str:
     lines = ["## Separation under randomised timings", "",
-             f"`{command}` — every run plans with gpgp (variant mortar) and flies in the mock "
+             f"`{command}` — every run plans with gpgp (model {model}) and flies in the mock "
              f"with the UGV arm's grab and release cycle drawn uniformly from {arm[0]:g}–"
              f"{arm[1]:g} s and the locate phase from {locate[0]:g}–{locate[1]:g} s per event "
-             "(seeded), no position noise (the mock has none yet). Machine: " + machine() + ".",
+             "(seeded), the mock's realism on (hover offset, position noise, rover dead band: "
+             "its defaults). Machine: " + machine() + ".",
              "", "| mission | seed | speed-up | wall right | collisions | min non-partner "
              "separation (required) | executed / planned makespan | airspace waits / make-way "
              "| outside own leases | wall clock | failure |",
@@ -94,14 +95,14 @@ def render(runs: list[Run], command: str, arm, locate) -> str:
 
 
 def main(missions: list[str], runs: int, seed: int, speedup: float, arm, locate,
-         csv_path, out: str | None, command: str) -> int:
+         csv_path, out: str | None, command: str, model: str = "zones") -> int:
     from executive.demo import plan_for
     from planner.mission import load_mission
 
     results: list[Run] = []
     for path in missions:
         mission = load_mission(path)
-        plan = plan_for(mission, "gpgp", lambda s: print(s, flush=True))
+        plan = plan_for(mission, "gpgp", lambda s: print(s, flush=True), model)
         for k in range(runs):
             r = fly_one(mission, plan, seed + k, speedup, arm, locate)
             results.append(r)
@@ -109,7 +110,7 @@ def main(missions: list[str], runs: int, seed: int, speedup: float, arm, locate,
                   f"{r.collisions} collisions, min non-partner {r.min_nonpartner_m} m, "
                   f"ratio {r.ratio}, {r.wall_clock_s:.0f} s {r.failure}", flush=True)
             write_csv(results, csv_path)
-    text = render(results, command, arm, locate)
+    text = render(results, command, arm, locate, model)
     print(text)
     if out:
         update_section("separation", text, out)

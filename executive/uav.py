@@ -365,8 +365,13 @@ class UavRunner(Leasing, Runner):
         alt, h = self.cfg.cruise_altitude, self.here()
         up = Lease(self.id, disc(h[:2], self.air.margin_m), self.band(h[2], alt),
                    f"take-off at home ({h[0]:.1f}, {h[1]:.1f}) to {alt:g} m")
-        yield from self.acquire(lambda: (up,), -math.inf, joint=False)
-        yield from self.take_off(alt)
+        try:
+            yield from self.acquire(lambda: (up,), -math.inf, joint=False)
+            yield from self.take_off(alt)
+        except ActionFailed as exc:          # the take-off is the first action's
+            if exc.action:
+                raise
+            raise ActionFailed(self.id, self.actions[0].id, exc.reason, exc.kind) from None
         self.keep(Lease(self.id, disc(self.here()[:2], self.air.margin_m), self.band(alt),
                         f"hold over home at {alt:g} m"))
 
