@@ -136,3 +136,52 @@ def test_random_timings_never_grant_conflicting_leases(seed):
         _clear(air)
     # and the protocol made progress: every vehicle worked somewhere
     assert all(a["done"] > 0 for a in agents.values())
+
+
+def _turns_plan():
+    """Three uses of pile:red in planned order (B1 by uav1, B2 by ugv1, B3 by uav1+uav2)
+    and one of wall:1 (B1's place)."""
+    from types import SimpleNamespace as NS
+
+    from executive.airspace import ZoneTurns
+
+    def act(agent, action, brick, t):
+        return NS(agent=agent, action=action, brick=brick, start_s=t)
+    plan = NS(agents={
+        "uav1": {"actions": [act("uav1", "PU", "B1", 10.0), act("uav1", "PD", "B1", 30.0),
+                             act("uav1", "PU", "B3", 50.0)]},
+        "ugv1": {"actions": [act("ugv1", "PU", "B2", 20.0)]},
+        "uav2": {"actions": [act("uav2", "PU", "B3", 50.0)]}})
+    zones = NS(pick={"B1": ("pile:red",), "B2": ("pile:red",), "B3": ("pile:red",)},
+               held=lambda b, a: ("pile:red",) if a == "PU" else ("wall:1",))
+    return ZoneTurns.of(plan, zones)
+
+
+def test_zone_turns_follow_the_plans_order_of_zone_use():
+    t = _turns_plan()
+    assert t.queue["pile:red"] == ["B1/pick", "B2/pick", "B3/pick"]
+    assert t.queue["wall:1"] == ["B1/place"]
+    assert t.users["B3/pick"] == {"uav1", "uav2"}
+    assert t.before("B1/pick") == []
+    assert t.before("B3/pick") == [("pile:red", "B1/pick"), ("pile:red", "B2/pick")]
+
+
+def test_a_use_is_granted_only_after_every_earlier_use_is_released():
+    air = Airspace(1.5)
+    air.turns = _turns_plan()
+    far = (L("ugv1", disc((50, 50), 0.2), (0, 1), "work at pile red"),)   # clear of all
+    assert not air.request("ugv1", far, 20.0, use="B2/pick")               # B1 first
+    assert ("uav1", "pile:red for B1/pick, its turn before B2/pick") in air.blockers("ugv1")
+    air.release_use("B1/pick", "uav1")
+    assert air.request("ugv1", far, 20.0, use="B2/pick")
+    # a joint use waits for both users of the earlier ones; a vehicle out releases its own
+    air.retire("ugv1")
+    assert air.turns.done("B2/pick") and "ugv1" not in air.held
+    assert air.turns.before("B3/pick") == []
+
+
+def test_a_use_request_ranks_by_its_planned_pu_or_pd_start():
+    air = Airspace(1.5)
+    air.turns = _turns_plan()
+    air.request("ugv1", (L("ugv1", disc((0, 0), 0.2), (0, 1)),), 5.0, use="B2/pick")
+    assert air.pending["ugv1"].priority == 20.0     # the use's PU start, not the GP's

@@ -221,3 +221,21 @@ def test_partner_of_a_dead_carrier_closes_on_nothing(world):
     world.grab("uav2", grip_above(b, right), 0.0, 0.5)
     assert world.kill("uav1", 1.0) == {"uav1", "uav2"}
     assert world.gripper_state("uav2") == CLOSED and world.gripper_state("uav1") == OPEN
+
+
+def test_a_brick_is_credited_to_its_own_slot_not_an_empty_neighbour():
+    # mbzirc2020's red B1.7 and B1.8 lie 0.35 m apart (inside the match radius): a brick in
+    # B1.8's slot, B1.7 still empty, is B1.8's (slot order once credited it to B1.7)
+    from conftest import MISSIONS
+    from planner.mission import load_mission
+
+    mission = load_mission(MISSIONS / "mbzirc2020.yaml")
+    slots = {b.id: b for b in geometry.wall_bricks(mission)}
+    assert slots["B1.7"].colour == slots["B1.8"].colour == "red"
+    w = World(mission)
+    red = next(b for b in w.bricks.values() if b.colour == "red" and b.state == "pile")
+    place_in_slot(w, "uav1", red.id, slots["B1.8"], 1.0)
+    r = w.report()
+    by = {s.id: s for s in r.slots}
+    assert by["B1.8"].placed and by["B1.8"].error_m < 0.01
+    assert not by["B1.7"].placed and "B1.7" in r.missing
