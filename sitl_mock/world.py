@@ -20,6 +20,7 @@ MATCH_RADIUS = 0.5        # m: a resting brick this close to a slot of its colou
 IN_TRANSIT_S = 3.0        # s (sim) after the grab: a timed drop happens in transit, not at the pile
 TRANSIT_HEIGHT_M = 1.5    # ... with the gripping point this high
 TRANSIT_CLEAR_M = 2.5     # ... and this far (horizontally) from every slot
+EPISODE_HYSTERESIS_M = 0.05   # m beyond min_separation_m that ends a close approach
 
 OPEN, CLOSED, HOLDING = 0, 1, 2   # gripper states as reported in NAMED_VALUE_INT "gripper"
 
@@ -411,9 +412,9 @@ class World:
                          t: float = 0.0) -> list["Collision"]:
         """Update the separation records; returns the collisions that happened now.
 
-        Non-partner separation: a close approach (an episode below min_separation_m) in which
-        the pair carried a brick together at some point is theirs to have; every other
-        approach counts."""
+        Non-partner separation: a close approach (an episode below min_separation_m, ending
+        once the pair is EPISODE_HYSTERESIS_M beyond it) in which the pair carried a brick
+        together at some point is theirs to have; every other approach counts."""
         ids = sorted(positions)
         new: list[Collision] = []
         for i, a in enumerate(ids):
@@ -425,7 +426,10 @@ class World:
                 if self.min_separation is None or d < self.min_separation:
                     self.min_separation = d
                 ep = self.episodes.get(key)
-                if d < self.min_sep_m:
+                # an approach ends only EPISODE_HYSTERESIS_M beyond the separation: position
+                # noise around the threshold does not split one approach into several
+                if d < self.min_sep_m or (ep is not None and
+                                          d < self.min_sep_m + EPISODE_HYSTERESIS_M):
                     if ep is None:
                         ep = self.episodes[key] = [d, False, t, positions[a], positions[b]]
                     if d < ep[0]:

@@ -52,6 +52,23 @@ def test_joint_carriers_are_excluded_while_they_carry_but_not_other_approaches(m
     assert r.collisions == []
 
 
+def test_noise_at_the_threshold_does_not_split_a_partners_approach(mission1):
+    # partners descending to their joint brick cross 1.5 m with position noise: 1.49, 1.52,
+    # 1.45 ... then they carry.  One approach, theirs: nothing counts against them.
+    w = World(mission1)
+    b = w.bricks["orange#0"]
+    p1, p2 = grip_above(b, -b.length / 3), grip_above(b, b.length / 3)
+    ugv = (20.0, 20.0, 0.0)
+    for t, dz in ((0.0, 1.0), (0.1, 0.87), (0.2, 0.91), (0.3, 0.80), (0.4, 0.0)):
+        w.track_separation({"uav1": p1, "uav2": (p2[0], p2[1], p2[2] + dz), "ugv1": ugv}, t)
+    assert w.grab("uav1", p1, 0.0, 0.5) == HOLDING and w.grab("uav2", p2, 0.0, 0.5) == HOLDING
+    w.track_separation({"uav1": p1, "uav2": p2, "ugv1": ugv}, 0.6)
+    w.release("uav1", 0.7)
+    w.release("uav2", 0.7)
+    w.track_separation({"uav1": (0, 0, 4.0), "uav2": (5, 0, 5.7), "ugv1": ugv}, 1.0)
+    assert w.report().pair_min_nonpartner["uav1-uav2"] > 1.5
+
+
 def test_a_collision_in_the_simulation_loses_both_vehicles(mission1):
     sim = Simulation.from_mission(mission1, speedup=1.0, ports={a.id: 0 for a in mission1.agents},
                                   faults=Faults())
