@@ -62,4 +62,4 @@ def test_cruise_altitudes_closer_than_the_separation_are_refused(tmp_path):
     (tmp_path / "m.yaml").write_text(text)
     with pytest.raises(InputError) as e:
         load_mission(tmp_path / "m.yaml")
-    assert "cruise altitudes of uav1 (4 m) and uav2 (5.5 m)" in str(e.value)
+    assert "cruise altitudes of uav1 (4 m) and uav2 (5.7 m)" in str(e.value)
