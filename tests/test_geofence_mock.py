@@ -103,7 +103,7 @@ def test_report_only_records_without_acting(mission1):
 
 def test_a_run_whose_vehicle_breaches_fails_naming_it(mission1):
     """The vehicles' fence is lower than the mission file says (a field where the autopilot's
-    fence was set tighter): uav2 cruises at 5.5 m, the vehicles' ceiling is 5 m."""
+    fence was set tighter): uav2 cruises at 5.7 m, the vehicles' ceiling is 5 m."""
     from planner.solvers import plan_mission
 
     plan = plan_mission(mission1, "gpgp")[0]
