@@ -16,9 +16,10 @@ Rendezvous: an arrival carries the arrival time on the shared mission clock; onc
 member has arrived, each process sets the common start to the latest arrival + `lead_s`
 (a few network delays), the same number everywhere.
 
-Airspace: grants follow executive/distributed_airspace.py's rule (release events only),
-plus the in-process check that no other vehicle stands in the column (replicated
-positions).
+Airspace: the runners' leases (executive/airspace.py) are kept in a `NetAirspace`, whose
+zone uses are granted only with this agent's column claim, and claims follow
+executive/distributed_airspace.py's rule (release events only), plus the check that no
+other vehicle stands in the column (replicated positions).
 """
 
 from __future__ import annotations
@@ -28,8 +29,8 @@ import time
 from dataclasses import dataclass, field
 from typing import Any
 
-from executive.distributed_airspace import Claim, blockers, granted
-from executive.events import Board, Rendezvous, _dist
+from executive.distributed_airspace import Claim, NetAirspace, blockers, granted
+from executive.events import Board, Rendezvous
 from transport.registry import MESSAGES
 
 BEAT_S = 0.1                 # wall seconds between beats
@@ -111,9 +112,15 @@ class NetBoard(Board):
     """This agent's replica of the Board; `poll()` sends beats and applies peers' events."""
 
     def __init__(self, me: str, team: tuple[str, ...], transport, claims: list[Claim] = (),
-                 lead_s: float = 0.5, wall=time.monotonic):
+                 lead_s: float = 0.5, wall=time.monotonic, airspace: NetAirspace | None = None):
         super().__init__()
         self.me = me
+        # columns claimed / wanted: agent -> (xy, brick); claims for one brick never conflict
+        self.claims: dict[str, tuple[tuple[float, float], str]] = {}
+        self.requests: dict[str, tuple[tuple[float, float], str]] = {}
+        self.claim_radius_m = 2.0
+        self.airspace = airspace if airspace is not None else NetAirspace()
+        self.airspace.board = self
         self.team = tuple(sorted(team))
         self.peers_ = tuple(a for a in self.team if a != me)
         self.transport = transport
@@ -302,7 +309,9 @@ class NetBoard(Board):
         re-plan)."""
         if self.holding_joint():
             return []
-        return super().in_the_way(agent, xy, brick)
+        spots = [c for a, (c, b) in list(self.claims.items()) + list(self.requests.items())
+                 if a != agent and b != brick]
+        return [c for c in spots if _dist(c, xy) < self.claim_radius_m + 0.3]
 
     # ------------------------------------------------------------------ the network
     def poll(self) -> int:
@@ -330,6 +339,8 @@ class NetBoard(Board):
         if p not in self.have:
             return
         if b.pos is not None:
+            if self.positions.get(p) != b.pos:
+                self.airspace.version += 1    # a column may have come clear: ask again
             self.positions[p] = b.pos
         self.peer_last[p] = max(self.peer_last[p], b.last)
         got = b.acks.get(self.me, 0)
@@ -359,6 +370,8 @@ class NetBoard(Board):
         """Fold one peer event into the board (each sender's events in order)."""
         self.stats["applied"] += 1
         p, k = ev.sender, ev.kind
+        if k in ("request", "grant", "release"):
+            self.airspace.version += 1        # my waiting requests are looked at again
         if k == "start":
             self.started.setdefault(ev.key, ev.t)
         elif k == "finish":
@@ -391,3 +404,7 @@ class NetBoard(Board):
             self.refusals[p] = ev.detail
         elif k == "bye":
             self.byes[p] = ev.detail
+
+
+def _dist(a, b) -> float:
+    return ((a[0] - b[0]) ** 2 + (a[1] - b[1]) ** 2) ** 0.5

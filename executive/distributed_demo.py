@@ -207,8 +207,8 @@ def gather(mission, agents_dir: Path, children: dict[str, Child], wall: dict,
     failures = []
     for a, c in sorted(children.items()):
         r = results.get(a)
-        if a in out and (r is None or "ok" not in r):
-            continue                       # lost, and the survivors carried on
+        if a in out:
+            continue                       # lost or failed, and the survivors carried on
         if r is None or "ok" not in r or (c.code not in (0, 1, 2) and not r.get("failure")):
             failures.append((0, a, f"{a}: its process ended with exit {c.code} and no result "
                                    f"(killed or crashed)"))

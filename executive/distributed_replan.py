@@ -140,6 +140,13 @@ def around_obstacles(mission, state: MissionState, problem, obstacles, radius_m:
     return state, problem, dropped
 
 
+def why_out(lost: dict) -> str:
+    """Why a peer is out of the team (Watch.lost's entry for it)."""
+    if lost.get("failed"):
+        return f"failed: {lost['failed']} (it came to its safe state)"
+    return "lost: its liveliness token went away"
+
+
 class NetRecoverer:
     def __init__(self, executive, board, watch, ctx: ReplanContext):
         self.ex, self.board, self.watch, self.ctx = executive, board, watch, ctx
@@ -208,9 +215,10 @@ class NetRecoverer:
         new = [a for a in self.watch.lost if a not in self.out]
         if new:
             for a in new:
-                self.out[a] = "lost: its liveliness token went away"
-                self.ex.log.add(t, a, "", "lost", None, "liveliness token went away")
-            self.reasons.append(f"{', '.join(new)} lost")
+                self.out[a] = why_out(self.watch.lost[a])
+                self.ex.log.add(t, a, "", "lost", None, self.out[a])
+            self.reasons.append(", ".join(
+                f"{a} {'failed' if self.watch.lost[a].get('failed') else 'lost'}" for a in new))
             self.timings.append({"lost": new, "seen_unix": min(
                 self.watch.lost[a]["seen_unix"] for a in new), "drain_unix": time.time()})
             self.ctx.say(f"{self.me}: {', '.join(new)} lost: finishing my action, then "
@@ -259,7 +267,7 @@ class NetRecoverer:
         board = self.board
         new = [a for a in self.watch.lost if a not in self.out]
         for a in new:                      # lost while we agree: out as well
-            self.out[a] = "lost: its liveliness token went away"
+            self.out[a] = why_out(self.watch.lost[a])
         halts = board.halts.get(self.version, {})
         survivors = self.survivors()
         if not all(a in halts for a in survivors):
@@ -370,6 +378,7 @@ class NetRecoverer:
         take_over(rp, ex.plan, plan, board, self.state)
         self.replans.append(rp)
         board.new_version(rp.version, claim_table(plan, self.ctx.configs))
+        board.airspace.withdraw(self.me)        # a claim refused under the old version
         ex.plan = plan
         self.versions.append((t, plan))
         if not plan.solver.get("excluded"):          # my empty view is not the team's plan

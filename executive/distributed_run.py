@@ -21,7 +21,7 @@ import time
 from pathlib import Path
 from typing import Callable
 
-from executive.distributed_airspace import claim_table
+from executive.distributed_airspace import claim_table, net_airspace
 from executive.distributed_board import NetBoard
 from executive.executor import Executive
 from executive.log import ExecLog
@@ -30,6 +30,7 @@ from executive.preflight import preflight
 from executive.uav import UavRunner
 from executive.ugv import UgvRunner
 from planner.plan import Plan
+from planner.zones import build_zones
 
 START_MARGIN_S = 0.5        # wall s between the last `ready` and the common start
 MEET_LEAD_WALL_S = 0.2      # wall s from a rendezvous' last arrival to its common start
@@ -84,7 +85,8 @@ def _cpu() -> float:
 
 class Watch:
     """Called every loop of the Executive: polls the Board and stops the run when a peer
-    failed or its liveliness token went away (without saying bye first)."""
+    failed or its liveliness token went away (without saying bye first) — or, when the
+    survivors re-plan, lists it as lost for them (`lost`, with `failed` for a failure)."""
 
     def __init__(self, board: NetBoard, liveness, sessions: dict[str, str], me: str, t0_unix,
                  stop_on_loss: bool = True):
@@ -115,6 +117,13 @@ class Watch:
         fails = self.board.failures[self.nfail:]
         self.nfail += len(fails)
         for agent, action, reason in fails:
+            if not self.stop_on_loss and agent not in self.lost:
+                # it comes to its own safe state (hold, land): the survivors take it out
+                # of the team and re-plan without it, as for a lost one
+                self.lost[agent] = {"agent": agent, "session": self.sessions.get(agent, ""),
+                                    "seen_unix": time.time(),
+                                    "failed": f"{action or agent}: {reason}"}
+                continue
             why = why or f"{agent} failed ({action or agent}: {reason})"
         return why
 
@@ -146,8 +155,9 @@ def fly_agent(mission, plan: Plan, me: str, configs: dict, session, liveness, mi
     for peer, sid in sessions.items():
         if peer != me:
             transport.admit(peer, sid)
+    zones = build_zones(mission)
     board = NetBoard(me, team, transport, claim_table(plan, configs),
-                     lead_s=MEET_LEAD_WALL_S * rate)
+                     lead_s=MEET_LEAD_WALL_S * rate, airspace=net_airspace(zones, configs))
     start_unix = [0.0]
     watch = Watch(board, liveness, sessions, me, lambda: start_unix[0] or wall0,
                   stop_on_loss=replan is None)
@@ -182,7 +192,8 @@ def fly_agent(mission, plan: Plan, me: str, configs: dict, session, liveness, mi
             time.sleep(0.01)
         log = ExecLog(out / "execution.jsonl", progress_printer(say) if progress else None)
         executive = Executive(plan, configs, links, clock, log, heights_of(mission), say,
-                              runner_factory=only(me))
+                              runner_factory=only(me), zones=zones,
+                              locate_s=mission.timing.locate_s)
         executive.ctx.board = board
         runner = executive.runners[0]
         board.holding_joint = lambda: bool(getattr(runner, "carrying", None)) and len(

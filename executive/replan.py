@@ -300,9 +300,11 @@ class Recoverer:
                 self.lost[held] = f"its carrier {r.id} is out ({exc.kind})"
                 self._taken(plan, held)
                 self._fell(plan, held, r, t)
+            where = board.positions.get(r.id) or r.position()
             r.retire(d.command, f"{exc.kind}: {exc.reason}")
-            board.free(r.id)
+            board.free(r.id, where)
             board.positions.pop(r.id, None)
+            self._stays(r.id, where, t)
         else:
             r.hold_now()
         return self._replan_for(r, exc.kind)
@@ -345,6 +347,28 @@ class Recoverer:
             if slot not in self.blocked:
                 self.blocked[slot] = why
                 self._log(t, r.id, "", "blocked", f"{slot}: {why}")
+
+    def _stays(self, agent: str, where, t: float) -> None:
+        """A vehicle out stays where it went out (its failsafe holds or lands it there):
+        the slots and pile positions that work would have to come too close to it for are
+        out of every later plan (planner/debris.py, near_vehicle)."""
+        from planner.debris import near_vehicle
+
+        if where is None:
+            return
+        air = self.ex.ctx.board.airspace
+        zones = self.ex.ctx.zones
+        radius = air.min_separation_m + air.margin_m + (zones.margin_m if zones else
+                                                        air.margin_m)
+        why = f"{agent} (out) stays at ({where[0]:.1f}, {where[1]:.1f})"
+        slots, piles = near_vehicle(self.replanner.mission,
+                                    placed_bricks(self.ex.ctx.board.finished),
+                                    (where[0], where[1]), radius, why)
+        for slot, reason in sorted(slots.items()):
+            if slot not in self.blocked:
+                self.blocked[slot] = reason
+                self._log(t, agent, "", "blocked", f"{slot}: {reason}")
+        self.pile_taken |= piles
 
     def _now(self) -> float:
         ex = self.ex
@@ -441,8 +465,10 @@ class Recoverer:
         take_over(rp, ex.plan, plan, board, self.state)
         self.replans.append(rp)
         board.meetings.clear()
-        board.claims.clear()
-        board.requests.clear()
+        for holder in list(board.airspace.pending):   # requests ranked by the old plan's
+            board.airspace.withdraw(holder)           # times: ask anew (leases stay)
+        if ex.ctx.zones is not None:                  # zone turns in the new plan's order
+            board.airspace.follow(plan, ex.ctx.zones)
         ex.plan = plan
         self.versions.append((t, plan))
         if self.replanner.out_dir is not None:         # every version beside its state

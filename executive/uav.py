@@ -13,7 +13,9 @@ import math
 from typing import Iterator
 
 from executive import geofence
-from executive.runner import STREAM_BEFORE_OFFBOARD_S, ActionFailed, Runner, action_timeout
+from executive.airspace import Lease, disc, path, use_key
+from executive.leasing import Leasing
+from executive.runner import STREAM_BEFORE_OFFBOARD_S, ActionFailed, Runner
 from executive.settle import SettleRule, SettleWindow, Verdict
 from executive.trajectory import Limits, Motion, State, plan_motion
 from mavlink_iface import frames
@@ -25,9 +27,11 @@ TRIM_MAX_AGE_S = 60.0      # a hover offset learned longer ago than this is not 
 GRASP_WAIT_S = 3.0         # for the gripper to report holding
 TAKEOFF_TOL_M = 0.3
 RETRY_CLIMB_M = 0.5        # climb before locating the brick again after a missed grasp
+STAGE_STEPS = 40           # points tried along a leg for the hold short of a busy zone
+DETOUR_SLACK_M = 0.3       # a detour round where a vehicle went out keeps this much more
 
 
-class UavRunner(Runner):
+class UavRunner(Leasing, Runner):
     def __init__(self, *args, **kwargs):
         super().__init__(*args, **kwargs)
         c = self.cfg
@@ -58,6 +62,7 @@ class UavRunner(Runner):
         if self.sp is None:
             return
         h, sp = self.frame_home(), geofence.guard_setpoint(self, self.sp)
+        self.check_inside(sp.pos)
         self.link.send_position_target(frames.enu_to_ned(sp.pos, h),
                                        frames.enu_vec_to_ned(sp.vel),
                                        frames.enu_vec_to_ned(sp.acc),
@@ -180,56 +185,233 @@ class UavRunner(Runner):
                  f"reapproaches {approaches}")
         return verdict
 
-    # -- airspace --------------------------------------------------------------------------
-    def claim(self, xy) -> Iterator:
-        """Wait (out of others' way) until the column at `xy` is ours."""
-        board = self.ctx.board
-        if not board.claim(self.id, xy, self.brick):
-            self.log("wait", f"for airspace at ({xy[0]:.1f}, {xy[1]:.1f})")
-            since = self.now
-            # waiting for another vehicle is a dependency, not this action overrunning: it
-            # has its own limit and does not eat into the action's timeout
-            limit = (action_timeout(self.current, self.cfg) if self.current
-                     else self.cfg.timeouts.action_margin_s)
-            while not board.claim(self.id, xy, self.brick):
-                if self.now - since > limit:
-                    raise self.fail(f"waited {self.now - since:.1f} s for airspace at "
-                                    f"({xy[0]:.1f}, {xy[1]:.1f}) (limit {limit:.1f} s)", "timeout")
-                yield from self.idle()
-            if self.deadline is not None:
-                self.deadline += self.now - since
+    # -- airspace (leases, executive/airspace.py) ------------------------------------------
+    def here(self) -> tuple[float, float, float]:
+        if self.sp is not None:
+            return self.sp.pos
+        return self.position() or tuple(self.cfg.home)
 
-    def free(self) -> None:
-        self.ctx.board.free(self.id)
+    def band(self, lo: float, hi: float | None = None) -> tuple[float, float]:
+        tol = self.air.tol_z_m
+        return (min(lo, hi if hi is not None else lo) - tol, max(lo, hi if hi is not None else lo) + tol)
 
-    def idle(self) -> Iterator:
-        """Hover; if hovering near a column another UAV claims or wants, make way first."""
-        if self.sp is not None and self.in_air():
-            here = self.sp.pos
-            if self.ctx.board.in_the_way(self.id, here, self.brick):
-                spot = self.park_spot()
-                self.log("make_way", f"to ({spot[0]:.1f}, {spot[1]:.1f})")
-                yield from self.fly((spot[0], spot[1], here[2]), "park", sync=False)
-                return
-        yield
+    def hold_lease(self) -> Lease:
+        p = self.here()
+        group, _ = self.joint() if self.current else (None, ())
+        return Lease(self.id, disc(p[:2], self.air.margin_m), self.band(p[2]),
+                     f"hold at ({p[0]:.1f}, {p[1]:.1f}, {p[2]:.1f})", group)
 
-    def park_spot(self) -> tuple[float, float]:
-        """The nearest point on the way home that is clear of others' columns."""
-        here, home = self.sp.pos, self.cfg.home
-        d = math.hypot(home[0] - here[0], home[1] - here[1])
-        steps = max(1, int(d / 0.5))
-        for k in range(1, steps + 1):
-            f = k / steps
-            p = (here[0] + f * (home[0] - here[0]), here[1] + f * (home[1] - here[1]))
-            if not self.ctx.board.in_the_way(self.id, (p[0], p[1]), self.brick):
-                return p
-        return (home[0], home[1])
+    def work_lease(self, a: Action, kind: str, above, alt: float) -> Lease:
+        """Where this vehicle works on the brick — its centre over the grip point, within the
+        zone model's margin — from the ground up to the cruise altitude: descend, grab or
+        release, climb out.  (A subset of the brick's work shape in the zone model, so
+        actions the plan runs in parallel, in disjoint zones, never conflict.)"""
+        z = self.ctx.zones
+        r = z.margin_m if z is not None else self.air.margin_m
+        where = ("pile " + a.colour) if kind == "pick" else ("slot of " + a.brick)
+        if z is not None and a.brick in z.pick:
+            where += " (" + ", ".join(z.held(a.brick, a.action)) + ")"
+        return Lease(self.id, disc(above, r), (0.0, alt + self.air.tol_z_m), f"work at {where}",
+                     self.joint()[0])
+
+    def transit_leases(self, goal_xy, alt: float, where: str, group: str | None = None
+                       ) -> tuple[Lease, ...]:
+        """Climb (or descend) here to `alt`, then the straight leg at `alt` to goal_xy."""
+        p, m, g = self.here(), self.air.margin_m, group
+        return (Lease(self.id, disc(p[:2], m), self.band(p[2], alt),
+                      f"column at ({p[0]:.1f}, {p[1]:.1f}) to {alt:g} m", g),
+                Lease(self.id, path(p[:2], goal_xy, m), self.band(alt),
+                      f"transit to {where} at {alt:g} m", g))
+
+    def park_leases(self, spot):
+        p, m = self.here(), self.air.margin_m
+        return (Lease(self.id, path(p[:2], spot, m), self.band(p[2]),
+                      f"move to ({spot[0]:.1f}, {spot[1]:.1f}) at {p[2]:.1f} m"),
+                Lease(self.id, disc(spot, m), self.band(p[2]),
+                      f"hold at ({spot[0]:.1f}, {spot[1]:.1f}, {p[2]:.1f})"))
+
+    def can_make_way(self) -> bool:
+        # not in the middle of a joint action (partners fly together)
+        return self.sp is not None and self.in_air() and not (self.current and
+                                                              self.current.partners)
+
+    def park_origin(self):
+        return self.here()
+
+    def move_to(self, spot) -> Iterator:
+        yield from self.fly((spot[0], spot[1], self.sp.pos[2]), "park", sync=False)
+
+    def go_work(self, a: Action, kind: str) -> Iterator:
+        """GP/GW: lease the way (climb here, the leg at cruise) and the hold above the
+        target; fly there.  Joint partners fly their GP each on its own, at its own cruise
+        altitude (their legs may cross: no exemption before they carry); they carry the
+        brick in formation at the pair's altitude from PU's climb to PD's release."""
+        solo = kind == "pick"
+        alt = self.cfg.cruise_altitude if solo else self.cruise(a)
+        group = None if solo and not self.with_partners(a) else self.joint()[0]
+        above = self.body_point((a.target[0], a.target[1], 0.0), math.radians(a.yaw_deg))
+        where = ("pile " + a.colour) if kind == "pick" else ("slot of " + a.brick)
+        if not a.partners:
+            yield from self.round_out(above[:2], alt, where)
+        # partners hover over their own grip points of the brick (the grip span apart, at
+        # their own altitudes), waiting to descend together: their holds never conflict
+        hold = Lease(self.id, disc(above[:2], self.air.margin_m), self.band(alt),
+                     f"hold above {where} at {alt:g} m", self.joint()[0])
+        use = use_key(a.brick, a.action) if not a.partners or solo else None
+        way = lambda: self.transit_leases(above[:2], alt, where, group) + (hold,)  # noqa: E731
+        if use is not None and self.in_air() and self.sp is not None:
+            if self.air.request(self.id, way(), a.start_s, self.now, use=use):
+                way = None                               # its turn: granted at once
+            else:
+                self.air.withdraw(self.id)
+                yield from self.wait_short_of(a, above[:2], alt, where)
+        if way is not None:
+            yield from self.acquire(way, a.start_s, joint=not solo, use=use)
+        if not self.in_air():
+            yield from self.take_off(alt)
+        if self.sp is None:
+            self.start_stream()
+        if abs(self.sp.pos[2] - alt) > 0.05 or not solo:
+            yield from self.fly((self.sp.pos[0], self.sp.pos[1], alt), "climb", sync=not solo)
+        yield from self.fly((above[0], above[1], alt), "transit", sync=not solo)
+        self.keep(hold)
+        if kind == "pick":
+            # the plan's locate phase: hover over the brick while it is found (joint partners
+            # then grab within a few seconds of each other, inside the pair's grip window)
+            yield from self.wait(self.ctx.locate_s)
+
+    def with_partners(self, a: Action) -> bool:
+        """Whether a joint action's partners are already next to this vehicle (after a
+        re-plan that gives the pair a new brick where they worked together): they move on
+        as the pair they are, each in its own column, so their leases do not conflict."""
+        here, pos = self.here(), self.ctx.board.positions
+        near = self.air.min_separation_m + 2 * self.air.margin_m
+        return bool(a.partners) and all(
+            p in pos and math.hypot(pos[p][0] - here[0], pos[p][1] - here[1]) < near
+            for p in a.partners)
+
+    def round_out(self, goal_xy, alt: float, where: str) -> Iterator:
+        """A straight leg to `goal_xy` that passes too close to where a vehicle went out
+        (it stays there, executive/airspace.py retire) is flown as two: first to a point
+        beside it, clear of it (`detour`)."""
+        if not self.in_air() or self.sp is None:
+            return
+        obstacles = [lease for h in sorted(self.air.out)
+                     for lease in self.air.held.get(h, [])]
+        clear = self.air.min_separation_m + 2 * self.air.margin_m + DETOUR_SLACK_M
+        via = detour(self.here()[:2], goal_xy, [o.shape[0].a for o in obstacles
+                                               if o.band[1] > alt - clear], clear)
+        if via is None:
+            return
+        what = f"round where a vehicle went out, on the way to {where}"
+        hold = Lease(self.id, disc(via, self.air.margin_m), self.band(alt),
+                     f"hold {what} at {alt:g} m")
+        self.log("detour", f"{what}: via ({via[0]:.1f}, {via[1]:.1f})")
+        yield from self.acquire(lambda: self.transit_leases(via, alt, what) + (hold,),
+                                self.pending.start_s if self.pending else math.inf,
+                                joint=False)
+        if abs(self.sp.pos[2] - alt) > 0.05:
+            yield from self.fly((self.sp.pos[0], self.sp.pos[1], alt), "climb", sync=False)
+        yield from self.fly((via[0], via[1], alt), "detour", sync=False)
+        self.keep(hold)
+
+    def wait_short_of(self, a: Action, above, alt: float, where: str) -> Iterator:
+        """Not yet the turn of the target's zones: fly the leg only as far as a hold clear
+        of them (the last point of the straight leg more than min_separation_m from their
+        work areas) and wait there, not at the last work spot."""
+        z = self.ctx.zones
+        ids = set(z.held(a.brick, a.action)) if z is not None and a.brick in z.pick else set()
+        areas = [w for w in self.air.work_areas if w.what in ids]
+        p, m = self.here(), self.air.margin_m
+        d = self.air.min_separation_m - 1e-9
+
+        def clear(q) -> bool:
+            probe = Lease(self.id, disc(q, m), self.band(alt), "")
+            return not any(probe.closer_than(w, d) for w in areas)
+        if not areas or not clear(p[:2]):
+            return
+        stop = p[:2]
+        for k in range(1, STAGE_STEPS + 1):
+            q = (p[0] + k / STAGE_STEPS * (above[0] - p[0]),
+                 p[1] + k / STAGE_STEPS * (above[1] - p[1]))
+            if not clear(q):
+                break
+            stop = q
+        if math.hypot(stop[0] - p[0], stop[1] - p[1]) < 0.05 and abs(p[2] - alt) < 0.05:
+            return
+        short = f"short of {where}"
+        hold = Lease(self.id, disc(stop, m), self.band(alt), f"hold {short} at {alt:g} m")
+        yield from self.acquire(lambda: self.transit_leases(stop, alt, short) + (hold,),
+                                a.start_s, joint=False)
+        if abs(self.sp.pos[2] - alt) > 0.05:
+            yield from self.fly((self.sp.pos[0], self.sp.pos[1], alt), "climb", sync=False)
+        yield from self.fly((stop[0], stop[1], alt), "short", sync=False)
+        self.keep(hold)
+
+    def lease_work(self, a: Action, kind: str) -> Iterator:
+        """PU/PD: lease the work column (ground to cruise) over the target before
+        descending.  A vehicle that made way while it waited first flies back above the
+        target at its altitude (leased with the column) and, at a pile, locates again."""
+        alt = self.cruise(a)
+        above = self.body_point((a.target[0], a.target[1], 0.0), math.radians(a.yaw_deg))
+        work = self.work_lease(a, kind, above[:2], alt)
+
+        def away() -> bool:
+            p = self.here()
+            return math.hypot(p[0] - above[0], p[1] - above[1]) > 0.05
+
+        def leases():          # from where the vehicle is now (it may make way meanwhile)
+            if not away():
+                return (work,)
+            p = self.here()
+            return (Lease(self.id, path(p[:2], above[:2], self.air.margin_m), self.band(p[2]),
+                          f"back above {work.what[8:]}", self.joint()[0]), work)
+        yield from self.acquire(leases, a.start_s, use=use_key(a.brick, a.action))
+        moved = away()
+        if moved or a.partners:
+            yield from self.fly((above[0], above[1], self.here()[2]), "back")
+        if moved and kind == "pick":
+            yield from self.wait(self.ctx.locate_s)
+
+    def leave_work(self, a: Action) -> Iterator:
+        """After PU/PD: hold above the target.  Joint partners hold as a pair after PU
+        (carrying); after PD they first part vertically to their own cruise altitudes
+        (inside the joint lease), then each holds there."""
+        group = None
+        if a.partners and a.action == "PD":
+            yield from self.climb_to(self.cfg.cruise_altitude, "part")
+            yield from self.meet("apart")
+        elif a.partners:
+            group = a.brick                   # still carrying it together
+        self.keep(Lease(self.id, disc(self.here()[:2], self.air.margin_m),
+                        self.band(self.here()[2]), "hold after " + a.action + " of " + a.brick,
+                        group))
+        self.done_with_zone(a)
 
     # -- program --------------------------------------------------------------------------
     def prepare(self) -> Iterator:
+        self.lease_start()
         if self.flavour == "px4" and self.actions:
             self.start_stream()          # PX4 needs setpoints before OFFBOARD
         yield
+        if self.actions and not self.in_air():
+            yield from self.take_off_at_home()
+
+    def take_off_at_home(self) -> Iterator:
+        """Every UAV with work takes off at the start, over its home, to its cruise
+        altitude: the plan's GP is the flight from there (take-off is no part of it)."""
+        alt, h = self.cfg.cruise_altitude, self.here()
+        up = Lease(self.id, disc(h[:2], self.air.margin_m), self.band(h[2], alt),
+                   f"take-off at home ({h[0]:.1f}, {h[1]:.1f}) to {alt:g} m")
+        try:
+            yield from self.acquire(lambda: (up,), -math.inf, joint=False)
+            yield from self.take_off(alt)
+        except ActionFailed as exc:          # the take-off is the first action's
+            if exc.action:
+                raise
+            raise ActionFailed(self.id, self.actions[0].id, exc.reason, exc.kind) from None
+        self.keep(Lease(self.id, disc(self.here()[:2], self.air.margin_m), self.band(alt),
+                        f"hold over home at {alt:g} m"))
 
     def perform(self, action: Action) -> Iterator:
         self.sp_yaw = math.radians(action.yaw_deg)
@@ -279,23 +461,11 @@ class UavRunner(Runner):
         return (p[0], p[1], z)
 
     def go_to_pile(self, a: Action) -> Iterator:
-        alt = self.cruise(a)
-        if not self.in_air():
-            yield from self.take_off(alt)
-        if self.sp is None:
-            self.start_stream()
-        yield from self.climb_to(alt, "climb")
-        above = self.body_point((a.target[0], a.target[1], 0.0), math.radians(a.yaw_deg))
-        yield from self.claim(above[:2])
-        yield from self.fly((above[0], above[1], alt), "transit")
+        yield from self.go_work(a, "pick")
 
     def go_to_wall(self, a: Action) -> Iterator:
-        alt = self.cruise(a)
-        yield from self.climb_to(alt, "climb")
         yield from self.wait_for_supports(a)
-        above = self.body_point((a.target[0], a.target[1], 0.0), math.radians(a.yaw_deg))
-        yield from self.claim(above[:2])
-        yield from self.fly((above[0], above[1], alt), "transit")
+        yield from self.go_work(a, "place")
 
     def _grip_height(self, a: Action, clearance: float = 0.0) -> float:
         """The gripping point's height: the brick's top (in the pile or in its slot)."""
@@ -306,6 +476,7 @@ class UavRunner(Runner):
         again and retry, up to `retries` times, then escalate (grasp_missed).  Joint
         partners retry together: one that holds its end keeps it (and stays down) while
         the other retries, so each attempt only has to win the missing end."""
+        yield from self.lease_work(a, "pick")
         yaw = math.radians(a.yaw_deg)
         low = self.body_point((a.target[0], a.target[1], self._grip_height(a)), yaw)
         retries = self.grasp_retries()
@@ -355,7 +526,7 @@ class UavRunner(Runner):
             if self.deadline is not None:         # a retry is not this action overrunning
                 self.deadline += self.now - started
         yield from self.climb_to(self.cruise(a), "climb")
-        self.free()
+        yield from self.leave_work(a)
 
     def check_payload(self) -> None:
         if self.carrying and self.cfg.gripper.confirm == "gripper_state" \
@@ -378,6 +549,7 @@ class UavRunner(Runner):
         yield from self.wait(0.5)
 
     def place(self, a: Action) -> Iterator:
+        yield from self.lease_work(a, "place")
         yaw = math.radians(a.yaw_deg)
         low = self.body_point((a.target[0], a.target[1], self._grip_height(a, PLACE_CLEARANCE_M)),
                               yaw)
@@ -392,7 +564,7 @@ class UavRunner(Runner):
         yield from self.grip(False, a)
         yield from self.meet("released")
         yield from self.climb_to(self.cruise(a), "climb")
-        self.free()
+        yield from self.leave_work(a)
 
     def grip(self, grab: bool, a: Action) -> Iterator:
         g, tout = self.cfg.gripper, self.cfg.timeouts
@@ -401,7 +573,9 @@ class UavRunner(Runner):
                                             tout.command_retries)
         yield from self.await_command(tracker, f"gripper {what}")
         if g.confirm == "gripper_state":
-            end = self.now + GRASP_WAIT_S
+            # a grab may first have to locate the brick: allow the plan's locate time twice
+            since = self.now
+            end = self.now + GRASP_WAIT_S + (2 * self.ctx.locate_s if grab else 0.0)
             # a joint partner's release leaves our gripper closed on nothing: not holding
             while (self.link.tel.gripper != GRIPPER_HOLDING) if grab else \
                     (self.link.tel.gripper in (None, GRIPPER_HOLDING)):
@@ -409,7 +583,7 @@ class UavRunner(Runner):
                     state = self.link.tel.gripper
                     raise self.fail(
                         f"{'grasp not confirmed' if grab else 'release not confirmed'}: gripper "
-                        f"reports {_gripper_name(state)} after {GRASP_WAIT_S:g} s",
+                        f"reports {_gripper_name(state)} after {end - since:.3g} s",
                         "grasp_missed" if grab else "command_rejected")
                 yield
         self.log("grab" if grab else "release", a.brick)
@@ -419,10 +593,18 @@ class UavRunner(Runner):
         if self.sp is None or (not self.actions and not self.in_air()):
             return
         alt = self.cfg.cruise_altitude
-        yield from self.climb_to(alt, "home-climb")
         h = self.cfg.home
+        yield from self.round_out(h[:2], alt, "home")
+        down = Lease(self.id, disc(h[:2], self.air.margin_m), self.band(h[2], alt),
+                     f"landing at home ({h[0]:.1f}, {h[1]:.1f})")
+        yield from self.acquire(lambda: self.transit_leases(h[:2], alt, "home") + (down,),
+                                math.inf)
+        yield from self.climb_to(alt, "home-climb")
         yield from self.fly((h[0], h[1], alt), "home")
+        self.keep(down)
         yield from self.land()
+        self.keep(Lease(self.id, disc(h[:2], self.air.margin_m), self.band(h[2]),
+                        "on the ground at home"))
 
     def land(self) -> Iterator:
         tout = self.cfg.timeouts
@@ -439,6 +621,31 @@ class UavRunner(Runner):
                 return
             yield
         raise self.fail("did not land within 60 s", "timeout")
+
+
+def detour(a, b, obstacles, clear: float):
+    """A point beside the nearest obstacle (x, y) that the straight leg a -> b passes
+    closer than `clear` to, from which both legs keep `clear` of every obstacle; None if
+    the leg is clear (or no such point is found)."""
+    def gap(p, q, o) -> float:
+        dx, dy = q[0] - p[0], q[1] - p[1]
+        n = dx * dx + dy * dy
+        k = 0.0 if n == 0 else max(0.0, min(1.0, ((o[0] - p[0]) * dx + (o[1] - p[1]) * dy) / n))
+        return math.hypot(p[0] + k * dx - o[0], p[1] + k * dy - o[1])
+    hit = sorted((o for o in obstacles if gap(a, b, o) < clear),
+                 key=lambda o: math.hypot(o[0] - a[0], o[1] - a[1]))
+    if not hit or math.hypot(a[0] - hit[0][0], a[1] - hit[0][1]) < clear \
+            or math.hypot(b[0] - hit[0][0], b[1] - hit[0][1]) < clear:
+        return None                      # starts or ends next to it: nothing to go round
+    o = hit[0]
+    dx, dy = b[0] - a[0], b[1] - a[1]
+    d = math.hypot(dx, dy)
+    for side in (1.0, -1.0):
+        for r in (clear + 0.3, clear + 1.0, clear + 2.0):
+            via = (o[0] - side * dy / d * r, o[1] + side * dx / d * r)
+            if all(gap(a, via, x) >= clear and gap(via, b, x) >= clear for x in obstacles):
+                return via
+    return None
 
 
 def _lift(p, dz: float) -> tuple[float, float, float]:

@@ -50,3 +50,26 @@ def blocked_slots(mission: Mission, placed: set[str] | tuple[str, ...],
                 out[slot.id] = where
                 break
     return out
+
+
+def near_vehicle(mission: Mission, placed: set[str] | tuple[str, ...],
+                 xy: tuple[float, float], radius_m: float, why: str
+                 ) -> tuple[dict[str, str], set[tuple[str, int]]]:
+    """A vehicle out of the team stays where it went out (its failsafe holds or lands it
+    there), and nobody may come within the separation of it: the unbuilt slots any part of
+    which lies within `radius_m` of `xy` (slot id -> why; what rests on them falls with
+    them in `restrict`), and the pile positions within it ((colour, index), taken)."""
+    from planner.wall import pile_positions, pile_size
+
+    slots = {}
+    for slot in wall_bricks(mission):
+        if slot.id in placed:
+            continue
+        st = mission.bricks[slot.colour]
+        pts = footprint(slot.centre[:2], slot.yaw_deg, slot.length, st.width)
+        if any(math.dist(p, xy) < radius_m for p in pts):
+            slots[slot.id] = why
+    piles = {(colour, k) for colour in mission.piles
+             for k, p in enumerate(pile_positions(mission, colour, pile_size(mission, colour)))
+             if math.dist(p[:2], xy) < radius_m}
+    return slots, piles

@@ -388,6 +388,33 @@ def test_survivors_replan_when_a_uav_agent_is_killed(tmp_path):
     assert plans[0]["agents"] == plans[1]["agents"] and plans[0]["bricks"] == plans[1]["bricks"]
 
 
+def test_survivors_replan_when_a_uav_agent_fails(tmp_path):
+    """uav1's grabs all miss: after its retries it fails and comes to its own safe state;
+    the survivors take it out of the team (as for a lost one), re-plan over Zenoh and
+    build what they still can — a peer's failure no longer stops everyone."""
+    from executive.distributed_demo import run_demo_distributed
+    from sitl_mock import Faults
+    from sitl_mock.realism import Realism
+
+    out = tmp_path / "fail"
+    lines: list[str] = []
+    code = run_demo_distributed(str(MISSIONS / "paper_mission1.yaml"), out, 3.0, None, False,
+                                lines.append, Realism(), Faults(grab_misses={"uav1": 20}))
+    text = "\n".join(lines)
+    assert code in (0, 3), text[-4000:]
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["out"]["uav1"].startswith("failed: "), summary["out"]
+    assert "grasp" in summary["out"]["uav1"] or "grab" in summary["out"]["uav1"]
+    rp = summary["replans"][0]
+    assert not rp["error"] and "uav1 failed" in rp["reason"]
+    for a in ("uav2", "ugv1"):
+        assert summary["processes"][a]["exit"] == 0, text[-3000:]
+    wall = summary["wall"]
+    placed = [s["id"] for s in wall["slots"] if s["placed"]]
+    assert len(placed) == rp["placed"] + rp["to_build"]       # all the survivors could
+    assert not wall["extra"] and not wall["collisions"]
+
+
 def test_flying_agent_and_distributed_demo_refuse_bad_input(tmp_path):
     mission = MISSIONS / "paper_mission1.yaml"
     p = mortar("agent", str(mission), "--agent", str(AGENTS / "uav1.yaml"), "--clock-rate", "0",

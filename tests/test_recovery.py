@@ -270,15 +270,19 @@ def test_a_carrier_dying_over_the_slot_leaves_its_brick_there_and_nothing_on_it(
     # uav2 dies in the joint descent of the orange B1.3 (flown about 95-101 s after the
     # start, the mock clock runs ~3.6 s ahead of the plan clock): the brick
     # falls into its slot; no spare could go there, so neither it nor what rests on it is
-    # built — nobody stacks bricks on the fallen one
+    # built — nobody stacks bricks on the fallen one.  uav2 stays where it died, over the
+    # wall: the slots next to it (B1.4, and the layers above) cannot be worked on without
+    # coming closer than min_separation_m, so they are out too, and nobody collides with it
     result = fly_in_mock(mission, plan, tmp_path, SPEEDUP, "px4", progress=False, say=quiet,
                          faults=Faults(die={"uav2": 100.0}), replan="gpgp")
     s = result.summary
     assert any(e["detail"].startswith("B1.3: lost brick B1.3 may lie on it")
                for e in events(result, "blocked"))
     assert s.out_of_reach["B1.3"].startswith("its slot is blocked")
+    assert "uav2 (out) stays at" in s.out_of_reach["B1.4"]
+    assert not s.wall["collisions"]
     built = {x["id"] for x in s.wall["slots"] if x["placed"]}
-    assert built == {"B1.1", "B1.2", "B1.4"}
+    assert built == {"B1.1", "B1.2"}
     assert wall_verdict(s)[1], s.wall                  # what was built is right
     assert s.best_allowed and not s.failure
     no_vehicle_airborne(result)
