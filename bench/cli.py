@@ -200,6 +200,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     r.add_argument("--locate", default="3,8", metavar="LO,HI", help="locate range, s")
     r.add_argument("--model", choices=("chain", "zones"), default="zones",
                    help="planning model (default zones)")
+    r.add_argument("--faults", default=None, metavar="FILE",
+                   help="mock fault settings (as `mortar sitl --faults`), e.g. a "
+                        "battery_drain_x below 1 for a longer endurance")
     r.add_argument("--csv", default=None, metavar="PATH",
                    help="per-run CSV (default bench/results/separation.csv)")
     r.add_argument("--out", default=None, metavar="MD", help="e.g. docs/BENCHMARKS.md")
@@ -377,6 +380,13 @@ def _range(text: str, flag: str) -> tuple[float, float]:
     return lo, hi
 
 
+def _faults(path: str | None):
+    if not path:
+        return None
+    from sitl_mock.faults import Faults
+    return Faults.from_yaml(path)
+
+
 def cmd_separation(args: argparse.Namespace) -> int:
     from bench import separation
 
@@ -387,4 +397,4 @@ def cmd_separation(args: argparse.Namespace) -> int:
     return separation.main(args.missions, args.runs, args.seed, args.speedup,
                            _range(args.arm, "--arm"), _range(args.locate, "--locate"),
                            args.csv or separation.DEFAULT_CSV, args.out, _command(),
-                           args.model)
+                           args.model, _faults(args.faults))

@@ -35,7 +35,7 @@ class Run:
     outside_leases: int = 0    # lease_violation events: a setpoint outside the vehicle's leases
 
 
-def fly_one(mission, plan, seed: int, speedup: float, arm, locate) -> Run:
+def fly_one(mission, plan, seed: int, speedup: float, arm, locate, faults=None) -> Run:
     from executive.demo import fly_in_mock
     from executive.log import read_log
     from sitl_mock.timings import Timings
@@ -44,7 +44,7 @@ def fly_one(mission, plan, seed: int, speedup: float, arm, locate) -> Run:
     t0 = time.monotonic()
     with tempfile.TemporaryDirectory() as tmp:
         res = fly_in_mock(mission, plan, Path(tmp), speedup, progress=False,
-                          say=lambda s: None, timings=timings)
+                          say=lambda s: None, timings=timings, faults=faults)
         log = Path(tmp) / "execution.jsonl"
         records = read_log(log) if log.exists() else []
     s = res.summary
@@ -95,7 +95,7 @@ def render(runs: list[Run], command: str, arm, locate, model: str = "zones") -> 
 
 
 def main(missions: list[str], runs: int, seed: int, speedup: float, arm, locate,
-         csv_path, out: str | None, command: str, model: str = "zones") -> int:
+         csv_path, out: str | None, command: str, model: str = "zones", faults=None) -> int:
     from executive.demo import plan_for
     from planner.mission import load_mission
 
@@ -104,7 +104,7 @@ def main(missions: list[str], runs: int, seed: int, speedup: float, arm, locate,
         mission = load_mission(path)
         plan = plan_for(mission, "gpgp", lambda s: print(s, flush=True), model)
         for k in range(runs):
-            r = fly_one(mission, plan, seed + k, speedup, arm, locate)
+            r = fly_one(mission, plan, seed + k, speedup, arm, locate, faults)
             results.append(r)
             print(f"{r.mission} seed {r.seed}: wall {'right' if r.wall_ok else 'NOT right'}, "
                   f"{r.collisions} collisions, min non-partner {r.min_nonpartner_m} m, "
