@@ -93,7 +93,8 @@ def team(uavs: int, ugvs: int) -> tuple[list[dict[str, Any]], dict[str, dict[str
     """Team entries of the mission file and the agent configs to synthesise.
 
     uav1..uav3 and ugv1 are the shipped configs; further agents copy uav1 / ugv1 with
-    their own id, port, system id, home and (UAVs) cruise altitude, 1.5 m apart.
+    their own id, port, system id, home and (UAVs) cruise altitude, 1.7 m apart (the
+    shipped layers: min_separation_m + both vertical tracking tolerances).
     """
     if uavs < 2:
         raise ValueError("a benchmark team needs at least 2 UAVs (orange bricks need two)")
@@ -112,7 +113,7 @@ def team(uavs: int, ugvs: int) -> tuple[list[dict[str, Any]], dict[str, dict[str
             doc["mavlink"] = {**doc["mavlink"], "url": f"udpout://127.0.0.1:{14600 + index}",
                               "system_id": 10 + index}
             if kind == "uav":
-                doc["cruise_altitude"] = 4.0 + 1.5 * (k - 1)
+                doc["cruise_altitude"] = 4.0 + 1.7 * (k - 1)   # the shipped layers' spacing
                 doc["home"] = [-4.0 + 4.0 * (k - 1), -5.0, 0.0]
             else:
                 doc["home"] = [-2.0 - 3.0 * (k - 1), -2.0, 0.0]
