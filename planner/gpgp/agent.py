@@ -28,16 +28,18 @@ from typing import Any
 
 from planner.domain import ACTIONS
 from planner.gpgp import market, referee
+from planner.gpgp.fastzones import ZoneEvaluator
+from planner.gpgp.local_zoned import ZonedLocalScheduler
 from planner.gpgp.messages import (Assessment, Commitment, Commitments, Decisions, Hello,
                                    Message, Move, Proposal, Ready, ScheduledTask, Schedules,
                                    TradeProposals)
 from planner.gpgp.params import GpgpParams
 from planner.gpgp.scheduler import (LocalSchedule, local_tasks, needed_by_others, schedule,
-                                    schedule_zoned, zone_commitments)
+                                    zone_commitments)
 from planner.gpgp.transport import Transport
 from planner.gpgp.view import AgentView, shared_problem
 from planner.problem import AgentInfo, Problem
-from planner.timing import ACTION_INDEX, Evaluator
+from planner.timing import ACTION_INDEX
 
 
 class ProtocolError(Exception):
@@ -168,7 +170,7 @@ class PlanningAgent:
                                               self.capacity, self.view.criteria, tasks,
                                               self.ready)
         self.index = {b.id: k for k, b in enumerate(self.shared.bricks)}
-        self.ev = Evaluator(self.shared)
+        self.ev = ZoneEvaluator(self.shared)
         self.allowed: list[list[int]] = [list(range(len(b.options))) for b in self.shared.bricks]
         decisions = []
         joint = [k for k, b in enumerate(self.shared.bricks) if referee.is_joint(b)]
@@ -391,8 +393,9 @@ class PlanningAgent:
                 "of other agents — raise max_rounds")
         self.stats["commit_rounds"] = self.commit_round
         if self.ev.zoned:
-            self.local: LocalSchedule = schedule_zoned(self.ev, self.choice, self.order, self.id,
-                                                       self.known, self.partner_ready)
+            if self.commit_round == 1:   # schedule_zoned, re-timed from the first change
+                self.zoned_local = ZonedLocalScheduler(self.ev, self.choice, self.order, self.id)
+            self.local: LocalSchedule = self.zoned_local.schedule(self.known, self.partner_ready)
         else:
             self.local = schedule(self.tasks, self.known, self.partner_ready,
                                   self.ready.get(self.id, 0.0))

@@ -1,0 +1,138 @@
+"""GPGP's speed-ups change no plan: the fast zone timing is the Evaluator's to the bit, the
+incremental local schedule is `schedule_zoned`'s in every commitment round, and the plans
+(and every message the agents exchange) are pinned by digests computed with the code
+before the speed-ups."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import random
+
+import pytest
+
+from bench import missions as gen
+from conftest import MISSIONS
+from planner.mission import load_mission
+from planner.plan import plan_to_dict
+from planner.problem import derive_problem
+from planner.solvers import SolveOptions, plan_mission
+from planner.timing import Evaluator
+
+
+def _mission(name: str):
+    if name.startswith("scale"):           # scale<bricks>x<agents>s<seed>
+        n, rest = name[5:].split("x")
+        a, s = rest.split("s")
+        return gen.load(gen.generate(gen.scaling_spec(int(s), int(n), int(a))))
+    return load_mission(MISSIONS / f"{name}.yaml")
+
+
+def digest(name: str, model: str, variant: str = "mortar", seed: int = 0,
+           criteria: tuple[float, ...] = ()) -> tuple[str, str]:
+    """sha256 of the plan JSON (planning time left out; for a generated mission also its
+    file's hash, which names this checkout's agent configs) and of the message log."""
+    m = _mission(name)
+    if criteria:
+        m = m.with_criteria(*criteria)
+    plan, result = plan_mission(m, "gpgp", SolveOptions(variant=variant, seed=seed, trace=True,
+                                                         model=model))
+    d = plan_to_dict(plan)
+    d["metrics"].pop("planning_time_s")
+    if name.startswith("scale"):
+        d["mission"].pop("sha256")
+    return (hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16],
+            hashlib.sha256(json.dumps(result.trace, sort_keys=True).encode()).hexdigest()[:16])
+
+
+# computed with the code before the speed-ups (main at 2cb29a2): (plan, message log)
+PINNED = {
+    ('paper_mission1', 'zones', 'mortar', 0, ()): ('722be907583ffdd7', '38132fdad148f39e'),
+    ('paper_mission1', 'zones', 'mortar', 3, (0, 1, 0)): ('b57f66698b282b3e', 'f928f28db62173cf'),
+    ('paper_mission2', 'zones', 'mortar', 0, ()): ('faed39f01eaad71a', 'fe7b7ea3b1783361'),
+    ('paper_mission2', 'zones', 'paper', 0, ()): ('076676be33bb9539', '1b4e4fae269cdeb6'),
+    ('paper_mission2', 'chain', 'mortar', 0, ()): ('0a2790240b17d0a6', '2760a399d13d94d0'),
+    ('mbzirc2020', 'zones', 'mortar', 0, ()): ('6a901669b848cf24', '7ea5120547ffbc3b'),
+    ('mbzirc2020', 'chain', 'mortar', 0, ()): ('f7acfaf75b5e5255', '311503cb5a9bd2b3'),
+    ('scale60x6s4', 'zones', 'mortar', 0, ()): ('5fcfa649315949d5', 'dd2f6f54d1e35d78'),
+    ('scale30x10s2', 'zones', 'mortar', 1, (0.35, 0.15, 0.5)): ('9b79afa1792c1519', 'b1c940fcaf84b693'),
+}
+
+
+@pytest.mark.parametrize("case", sorted(PINNED))
+def test_plans_and_messages_are_unchanged(case):
+    name, model, variant, seed, crit = case
+    assert digest(name, model, variant, seed, crit) == PINNED[case], (
+        "the plan or the agents' messages differ from the pinned ones: a speed-up must not "
+        "change a plan (if the plan is meant to change, re-pin with tests/test_gpgp_speed.py)")
+
+
+def _random_order(ev: Evaluator, rng: random.Random) -> list[int]:
+    """A random priority order that lists every brick after its enables' sources."""
+    n = len(ev.preds)
+    preds = [{i for lst in per for i, _a, _d in lst} for per in ev.preds]
+    done: set[int] = set()
+    order = []
+    while len(order) < n:
+        ready = [k for k in range(n) if k not in done and preds[k] <= done]
+        k = rng.choice(ready)
+        order.append(k)
+        done.add(k)
+    return order
+
+
+@pytest.fixture(scope="module", params=["paper_mission2", "mbzirc2020", "scale60x6s4"])
+def zone_problem(request):
+    return derive_problem(_mission(request.param), model="zones")
+
+
+def test_zone_evaluator_times_as_the_evaluator(zone_problem):
+    from planner.gpgp.fastzones import ZoneEvaluator
+    plain, fast = Evaluator(zone_problem), ZoneEvaluator(zone_problem)
+    rng = random.Random(5)
+    for _ in range(30):
+        choice = [rng.randrange(len(b.options)) for b in zone_problem.bricks]
+        order = _random_order(plain, rng)
+        assert fast.run(choice, order) == plain.run(choice, order)
+        # and a tentative timing (commit=False) of a brick against a half-built state
+        free, ends, cal = plain.start_free(), [None] * len(order), plain.new_calendars()
+        free2, ends2, cal2 = fast.start_free(), [None] * len(order), fast.new_calendars()
+        half = len(order) // 2
+        for k in order[:half]:
+            ends[k] = plain.advance(k, choice[k], free, ends, cal)
+            ends2[k] = fast.advance(k, choice[k], free2, ends2, cal2)
+        assert (cal2.starts, cal2.ends, free2) == (cal.starts, cal.ends, free)
+        k = order[half]
+        for o in range(len(zone_problem.bricks[k].options)):
+            assert fast.advance(k, o, list(free), ends2, cal2, commit=False) == \
+                plain.advance(k, o, list(free), ends, cal, commit=False)
+
+
+def test_zone_market_is_the_same_with_either_evaluator(zone_problem):
+    from planner.gpgp import market
+    from planner.gpgp.fastzones import ZoneEvaluator
+    plain, fast = Evaluator(zone_problem), ZoneEvaluator(zone_problem)
+    assert market.zone_market(fast, 1e-6, 1, None, 1e-6) == \
+        market.zone_market(plain, 1e-6, 1, None, 1e-6)
+
+
+def test_incremental_local_schedule_is_schedule_zoned(monkeypatch):
+    """Every commitment round of every agent: the incremental schedule equals a fresh
+    `schedule_zoned` of what the agent knows in that round."""
+    from planner.gpgp import local_zoned
+    from planner.gpgp.scheduler import schedule_zoned
+    original = local_zoned.ZonedLocalScheduler.schedule
+    calls = []
+
+    def checked(self, known, partner_ready):
+        got = original(self, known, partner_ready)
+        want = schedule_zoned(self.ev, self.choice, self.order, self.me, known, partner_ready)
+        assert (got.starts, got.ends, got.ready) == (want.starts, want.ends, want.ready)
+        assert list(got.ready) == list(want.ready)          # the Ready messages' order
+        calls.append(self.me)
+        return got
+
+    monkeypatch.setattr(local_zoned.ZonedLocalScheduler, "schedule", checked)
+    for name in ("paper_mission2", "scale60x6s4"):
+        plan_mission(_mission(name), "gpgp", SolveOptions(model="zones"))
+    assert len(calls) > 20 and len(set(calls)) > 3
