@@ -49,7 +49,7 @@ def _earliest(starts: list[list[float]], ends_: list[list[float]], zones: tuple[
     return t
 
 
-def _book(starts_: list[list[float]], ends_: list[list[float]], zones: tuple[int, ...],
+def book(starts_: list[list[float]], ends_: list[list[float]], zones: tuple[int, ...],
           lo: float, hi: float) -> None:
     """`Calendars.book`, on the calendar's lists, with the two common cases first: after
     everything booked, or overlapping or touching the last booking only (back-to-back
@@ -153,11 +153,11 @@ class ZoneEvaluator(Evaluator):
                     cs[pz[0]].append(lo)
                     ends_z.append(pu + ps)
                 else:
-                    _book(cs, ce, pz, lo, pu + ps)
+                    book(cs, ce, pz, lo, pu + ps)
             elif pz:
-                _book(cs, ce, pz, pu - pb, pu + ps)
+                book(cs, ce, pz, pu - pb, pu + ps)
             if qz:
-                _book(cs, ce, qz, pd - qb, pd + qs)
+                book(cs, ce, qz, pd - qb, pd + qs)
             for a in agents:
                 free[a] = t
         return (pu, pu_end, gw_end, t)

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from typing import Mapping, Sequence
 
+from planner.gpgp.fastzones import book
 from planner.gpgp.scheduler import Key, LocalSchedule
 from planner.timing import Evaluator
 
@@ -37,6 +38,14 @@ class ZonedLocalScheduler:
             self.position[k] = p
         self.index = {b.id: k for k, b in enumerate(problem.bricks)}
         self.mine_i = {a.id: n for n, a in enumerate(problem.agents)}[me]
+        # per position what the loop needs: brick, id, option, carriers, durations, holds
+        self.steps = []
+        for k in self.order:
+            bid, o = problem.bricks[k].id, self.choice[k]
+            agents = ev.option_agents[k][o]
+            self.steps.append((k, bid, o, agents, ev.option_durations[k][o],
+                               self.mine_i in agents, ev.option_holds[k][o],
+                               tuple((bid, a) for a in range(4))))
         self.known: dict[Key, float] = {}
         self.partner_ready: dict[str, float] = {}
         self.snapshots: list = []
@@ -70,7 +79,6 @@ class ZonedLocalScheduler:
     def schedule(self, known: Mapping[Key, float], partner_ready: Mapping[str, float],
                  ) -> LocalSchedule:
         ev = self.ev
-        problem = ev.problem
         first = self._first_changed(known, partner_ready)
         if self.last is not None and first >= len(self.order):
             self.known, self.partner_ready = dict(known), dict(partner_ready)
@@ -94,36 +102,35 @@ class ZonedLocalScheduler:
         del self.snapshots[snap:]
         ends = self.ends
         mine_i = self.mine_i
-        choice = self.choice
-        order = self.order
-        for p in range(snap * self.EVERY, len(order)):
-            if p % self.EVERY == 0:
+        advance = ev.advance
+        get = known.get
+        every = self.EVERY
+        steps = self.steps
+        for p in range(snap * every, len(steps)):
+            if p % every == 0:
                 self.snapshots.append((tuple(free), cal.copy(), my_free))
-            k = order[p]
-            b = problem.bricks[k]
-            o = choice[k]
-            agents = ev.option_agents[k][o]
-            d = ev.option_durations[k][o]
-            if mine_i in agents:
+            k, bid, o, agents, d, mine, holds, keys = steps[p]
+            if mine:
                 for a in agents:
-                    free[a] = my_free if a == mine_i else partner_ready.get(b.id, 0.0)
+                    free[a] = my_free if a == mine_i else partner_ready.get(bid, 0.0)
                 if len(agents) > 1:
-                    ready[b.id] = my_free
-                e = ev.advance(k, o, free, ends, cal)
+                    ready[bid] = my_free
+                e = advance(k, o, free, ends, cal)
                 ends[k] = e
                 my_free = e[3]
-                ends_out[b.id] = e
-                starts_out[b.id] = tuple(e[a] - d[a] for a in range(4))
+                ends_out[bid] = e
+                starts_out[bid] = (e[0] - d[0], e[1] - d[1], e[2] - d[2], e[3] - d[3])
                 continue
-            pu_end, pd_end = known.get((b.id, 1)), known.get((b.id, 3))
-            ends[k] = tuple(known.get((b.id, a), 0.0) for a in range(4))
-            pz, pb, ps, qz, qb, qs = ev.option_holds[k][o]
+            pu_end, pd_end = get(keys[1]), get(keys[3])
+            ends[k] = (get(keys[0], 0.0), 0.0 if pu_end is None else pu_end, get(keys[2], 0.0),
+                       0.0 if pd_end is None else pd_end)
+            pz, pb, ps, qz, qb, qs = holds
             if pz and pu_end is not None:
                 s = pu_end - d[1]
-                cal.book(pz, s - pb, s + ps)
+                book(cal.starts, cal.ends, pz, s - pb, s + ps)
             if qz and pd_end is not None:
                 s = pd_end - d[3]
-                cal.book(qz, s - qb, s + qs)
+                book(cal.starts, cal.ends, qz, s - qb, s + qs)
         self.known, self.partner_ready = dict(known), dict(partner_ready)
         self.last = LocalSchedule(starts_out, ends_out, ready)
         return self.last

@@ -47,7 +47,15 @@ class Search:
         self.span = span
         self.evaluations = 0
         self.steps = 0              # brick timings done by try_change (the work measure)
+        self._loaded = None         # zone model: (order, choice) of the last load
+        self._pred_sets: list[set[int]] | None = None
         self.load(choice)
+
+    def pred_sets(self) -> list[set[int]]:
+        """Per brick the bricks it waits for (any action), computed once."""
+        if self._pred_sets is None:
+            self._pred_sets = [{i for lst in per for i, _a, _d in lst} for per in self.ev.preds]
+        return self._pred_sets
 
     # ---------------------------------------------------------------- full state
     def load(self, choice: Sequence[int], order: Sequence[int] | None = None) -> None:
@@ -94,18 +102,34 @@ class Search:
     def _load_zoned(self) -> None:
         """Zone model: a change can move any brick after it in the priority order (the
         calendars), none before it; the state (agents free, calendars, makespan so far) is
-        kept every SNAPSHOT positions so that a change re-times from there on."""
+        kept every SNAPSHOT positions so that a change re-times from there on.  A load
+        after a change re-times from the kept state before the first position whose brick
+        or option differs from the last load (the states before it are the same)."""
         ev = self.ev
         order = list(range(self.n)) if self.order is None else self.order
         self.position = [0] * self.n
         for p, k in enumerate(order):
             self.position[k] = p
-        free = ev.start_free()
-        cal = ev.new_calendars()
-        ends: list = [None] * self.n
-        self.snapshots = []
-        mk = 0.0
-        for p, k in enumerate(order):
+        snap = 0
+        if self._loaded is not None and self.n:
+            old_order, old_choice = self._loaded
+            choice, n = self.choice, self.n
+            p = 0
+            while p < n and order[p] == old_order[p] and choice[order[p]] == old_choice[order[p]]:
+                p += 1
+            snap = min(p, n - 1) // self.SNAPSHOT
+        if snap == 0:
+            free = ev.start_free()
+            cal = ev.new_calendars()
+            ends: list = [None] * self.n
+            mk = 0.0
+        else:
+            free_t, cal0, mk = self.snapshots[snap]
+            free, cal = list(free_t), cal0.copy()
+            ends = list(self.ends)
+        self.snapshots = self.snapshots[:snap] if snap else []
+        for p in range(snap * self.SNAPSHOT, self.n):
+            k = order[p]
             if p % self.SNAPSHOT == 0:
                 self.snapshots.append((tuple(free), cal.copy(), mk))
             e = ev.advance(k, self.choice[k], free, ends, cal)
@@ -114,6 +138,7 @@ class Search:
                 mk = e[3]
         self.ends = ends
         self.free_after = tuple(free)
+        self._loaded = (list(order), list(self.choice))
         self._totals(mk, free)
 
     def try_reorder(self, order: Sequence[int], p0: int) -> Scored:
@@ -338,23 +363,37 @@ def order_moves(search: Search, bricks: Iterable[int], window: int) -> list[tupl
     """Zone model: move a brick up to `window` places earlier or later in the priority
     order, never past a brick it enables or is enabled by.  Each candidate is ("order",
     {brick: its option}, (new order, first changed position))."""
-    ev = search.ev
-    order = list(range(search.n)) if search.order is None else list(search.order)
-    preds = [{i for lst in per for i, _a, _d in lst} for per in ev.preds]
+    return [_order_move(search, spec) for spec in order_move_specs(search, bricks, window)]
+
+
+def order_move_specs(search: Search, bricks: Iterable[int], window: int,
+                     ) -> list[tuple[int, int, int]]:
+    """`order_moves` as (brick, its position, its new position), without building the
+    orders (`_order_move` builds one)."""
+    order = list(range(search.n)) if search.order is None else search.order
+    preds = search.pred_sets()
     out = []
     for k in bricks:
         p = search.position[k]
         for q in range(p - 1, max(-1, p - window - 1), -1):      # earlier
             if order[q] in preds[k]:
                 break
-            new = order[:q] + [k] + order[q:p] + order[p + 1:]
-            out.append(("order", {k: search.choice[k]}, (new, q)))
+            out.append((k, p, q))
         for q in range(p + 1, min(search.n, p + window + 1)):    # later
             if k in preds[order[q]]:
                 break
-            new = order[:p] + order[p + 1:q + 1] + [k] + order[q + 1:]
-            out.append(("order", {k: search.choice[k]}, (new, p)))
+            out.append((k, p, q))
     return out
+
+
+def _order_move(search: Search, spec: tuple[int, int, int]) -> tuple:
+    k, p, q = spec
+    order = list(range(search.n)) if search.order is None else list(search.order)
+    if q < p:
+        new = order[:q] + [k] + order[q:p] + order[p + 1:]
+        return ("order", {k: search.choice[k]}, (new, q))
+    new = order[:p] + order[p + 1:q + 1] + [k] + order[q + 1:]
+    return ("order", {k: search.choice[k]}, (new, p))
 
 
 def _option_of(ev: Evaluator, k: int, agents: tuple[int, ...]) -> int | None:
@@ -372,11 +411,14 @@ def best_moves(search: Search, bricks: Iterable[int], window: int, count: int,
     base = search.current.key
     found = []
     bricks = list(bricks)
-    candidates = [(kind, changes, None) for kind, changes in moves(search, bricks, window)]
-    if search.ev.zoned:
-        candidates += order_moves(search, bricks, window)
+    candidates: list = [(kind, changes, None) for kind, changes in moves(search, bricks, window)]
+    if search.ev.zoned:            # orders are built for the sampled candidates only
+        candidates += [("order", None, spec) for spec in order_move_specs(search, bricks, window)]
     if sample is not None and len(candidates) > sample[0]:
-        candidates = sample[1].sample(candidates, sample[0])
+        # the same draw as sampling the candidates themselves: sample picks by index
+        candidates = [candidates[j] for j in sample[1].sample(range(len(candidates)),
+                                                              sample[0])]
+    candidates = [_order_move(search, c[2]) if c[1] is None else c for c in candidates]
     for kind, changes, order in candidates:
         if order is None:
             gain = search.try_change(changes).key - base
