@@ -22,7 +22,11 @@ from planner.timing import EPS, Calendars, Evaluator
 
 def _earliest(starts: list[list[float]], ends_: list[list[float]], zones: tuple[int, ...],
               t: float, before: float, span: float) -> float:
-    """`Calendars.earliest`, on the calendar's lists."""
+    """`Calendars.earliest`, on the calendar's lists.  Its passes over the zones go on
+    until one pass moves nothing; here the zones are visited in the same cyclic order and
+    the visits stop on coming back to the zone that moved t last (every zone visited since
+    found t free, and that zone left t free), so the visits left out would have moved
+    nothing: the same t."""
     if len(zones) == 1:
         ends = ends_[zones[0]]
         if not ends or ends[-1] <= t - before + EPS:
@@ -34,19 +38,26 @@ def _earliest(starts: list[list[float]], ends_: list[list[float]], zones: tuple[
             t = ends[i] + before
             i += 1
         return t
-    moved = True
-    while moved:
-        moved = False
-        for z in zones:
-            ends = ends_[z]
-            st = starts[z]
-            i = bisect_right(ends, t - before + EPS)
-            n = len(ends)
-            while i < n and st[i] < t + span - EPS:
-                t = ends[i] + before
-                i += 1
-                moved = True
-    return t
+    nz = len(zones)
+    j = 0
+    last = -1                     # the position in `zones` of the zone that moved t last
+    while True:
+        z = zones[j]
+        ends = ends_[z]
+        st = starts[z]
+        i = bisect_right(ends, t - before + EPS)
+        n = len(ends)
+        while i < n and st[i] < t + span - EPS:
+            t = ends[i] + before
+            i += 1
+            last = j
+        j += 1
+        if j == nz:
+            j = 0
+            if last < 0:          # a whole pass without a move
+                return t
+        if j == last:
+            return t
 
 
 def book(starts_: list[list[float]], ends_: list[list[float]], zones: tuple[int, ...],
