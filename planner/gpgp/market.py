@@ -128,11 +128,12 @@ class Search:
             free, cal = list(free_t), cal0.copy()
             ends = list(self.ends)
         self.snapshots = self.snapshots[:snap] if snap else []
+        advance = ev._advance_zoned          # the zone model's advance, without the dispatch
         for p in range(snap * self.SNAPSHOT, self.n):
             k = order[p]
             if p % self.SNAPSHOT == 0:
                 self.snapshots.append((tuple(free), cal.copy(), mk))
-            e = ev.advance(k, self.choice[k], free, ends, cal)
+            e = advance(k, self.choice[k], free, ends, cal, True)
             ends[k] = e
             if e[3] > mk:
                 mk = e[3]
@@ -165,9 +166,10 @@ class Search:
         if order is None:
             order = range(self.n) if self.order is None else self.order
         start = snap * self.SNAPSHOT
+        advance = ev._advance_zoned          # the zone model's advance, without the dispatch
         for p in range(start, self.n):
             k = order[p]
-            e = ev.advance(k, changes.get(k, choice[k]), free, ends, cal)
+            e = advance(k, changes.get(k, choice[k]), free, ends, cal, True)
             ends[k] = e
             if e[3] > mk:
                 mk = e[3]
@@ -469,12 +471,13 @@ def list_schedule(ev: Evaluator, allowed: Allowed | None = None, rule: str = "fi
     choice = [0] * n
     order: list[int] = []
     mk = 0.0
+    advance = ev._advance_zoned if ev.zoned else ev.advance   # without the dispatch
     while ready:
         best = None
         for k in ready:
             mine = None
             for o in allowed[k]:
-                e = ev.advance(k, o, free, ends, cal, commit=False)
+                e = advance(k, o, free, ends, cal, False)
                 bid = ev.wq * ev.option_quality[k][o] - ev.wc * ev.option_cost[k][o] \
                     - ev.wd * (max(mk, e[3]) - mk)
                 rank = (-bid, e[3], o)
@@ -483,14 +486,14 @@ def list_schedule(ev: Evaluator, allowed: Allowed | None = None, rule: str = "fi
             if rule == "finish":
                 key = (mine[0][1], k)
             elif rule == "start":
-                e = ev.advance(k, mine[1], free, ends, cal, commit=False)
+                e = advance(k, mine[1], free, ends, cal, False)
                 key = (e[0], mine[0][1], k)
             else:
                 key = (mine[0], k)
             if best is None or key < best[0]:
                 best = (key, None, k, mine[1])
         _f, _r, k, o = best
-        ends[k] = ev.advance(k, o, free, ends, cal)
+        ends[k] = advance(k, o, free, ends, cal, True)
         mk = max(mk, ends[k][3])
         choice[k] = o
         order.append(k)
