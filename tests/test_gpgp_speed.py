@@ -136,3 +136,33 @@ def test_incremental_local_schedule_is_schedule_zoned(monkeypatch):
     for name in ("paper_mission2", "scale60x6s4"):
         plan_mission(_mission(name), "gpgp", SolveOptions(model="zones"))
     assert len(calls) > 20 and len(set(calls)) > 3
+
+
+def _state(s):
+    return ([(f, c.starts, c.ends, mk) for f, c, mk in s.snapshots], s.ends, s.free_after,
+            s.current, s.choice, s.position)
+
+
+def test_search_loads_incrementally_and_adopts_kept_timings(zone_problem):
+    """A load after a change (re-timed from the first changed position), and an apply that
+    adopts the timing try_change(keep=True) kept, leave the Search exactly as a fresh one."""
+    from planner.gpgp import market
+    from planner.gpgp.fastzones import ZoneEvaluator
+    ev = ZoneEvaluator(zone_problem)
+    choice, order = market.list_schedule(ev, None, "finish")
+    s = market.Search(ev, choice, 1e-6, 1e-6, order=order)
+    rng = random.Random(11)
+    movable = [k for k, b in enumerate(zone_problem.bricks) if len(b.options) > 1]
+    for step in range(12):
+        k = rng.choice(movable)
+        o = rng.choice([x for x in range(len(zone_problem.bricks[k].options)) if x != s.choice[k]])
+        if step % 3 == 2:                            # a new order too: load(choice, order)
+            new_order = _random_order(ev, rng)
+            new_choice = list(s.choice)
+            new_choice[k] = o
+            s.load(new_choice, new_order)
+        else:
+            s.try_change({k: o}, keep=step % 3 == 0)
+            s.apply({k: o})
+        fresh = market.Search(ev, s.choice, 1e-6, 1e-6, order=s.order)
+        assert _state(s) == _state(fresh)

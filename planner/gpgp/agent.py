@@ -326,7 +326,7 @@ class PlanningAgent:
                 if s.try_plan(choice, order).key > s.current.key + p.eps:
                     s.load(choice, order)
                     accepted += 1
-            elif s.try_change(changes).key > s.current.key + p.eps:
+            elif s.try_change(changes, keep=True).key > s.current.key + p.eps:
                 s.apply(changes)
                 accepted += 1
         self.stats["trade_accepted"] += accepted

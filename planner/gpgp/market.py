@@ -48,6 +48,7 @@ class Search:
         self.evaluations = 0
         self.steps = 0              # brick timings done by try_change (the work measure)
         self._loaded = None         # zone model: (order, choice) of the last load
+        self._kept = None           # zone model: the timing try_change(keep=True) kept
         self._pred_sets: list[set[int]] | None = None
         self.load(choice)
 
@@ -59,6 +60,7 @@ class Search:
 
     # ---------------------------------------------------------------- full state
     def load(self, choice: Sequence[int], order: Sequence[int] | None = None) -> None:
+        self._kept = None
         self.choice = list(choice)
         if order is not None:
             self.order = list(order)
@@ -149,7 +151,7 @@ class Search:
         return self._try_zoned({}, order, p0)
 
     def _try_zoned(self, changes: dict[int, int], order: Sequence[int] | None = None,
-                   p0: int | None = None) -> Scored:
+                   p0: int | None = None, keep: bool = False) -> Scored:
         ev = self.ev
         choice = self.choice
         q, c = self.q, self.c
@@ -167,13 +169,18 @@ class Search:
             order = range(self.n) if self.order is None else self.order
         start = snap * self.SNAPSHOT
         advance = ev._advance_zoned          # the zone model's advance, without the dispatch
+        kept = [] if keep else None
         for p in range(start, self.n):
             k = order[p]
+            if kept is not None and p % self.SNAPSHOT == 0:
+                kept.append((tuple(free), cal.copy(), mk))
             e = advance(k, changes.get(k, choice[k]), free, ends, cal, True)
             ends[k] = e
             if e[3] > mk:
                 mk = e[3]
         self.steps += self.n - start
+        if kept is not None:        # what loading this allocation would compute
+            self._kept = (dict(changes), self.order, snap, kept, ends, free, mk)
         return self._scored(q, mk, c, sum(free), self._load_sq(changes))
 
     def try_plan(self, choice: Sequence[int], order: Sequence[int] | None) -> Scored:
@@ -209,12 +216,13 @@ class Search:
         return self.load_sq + sum((busy[a] + d) ** 2 - busy[a] ** 2 for a, d in delta.items())
 
     # ---------------------------------------------------------------- changes
-    def try_change(self, changes: dict[int, int]) -> Scored:
-        """F and key of the current allocation with `changes` (brick index -> option)."""
+    def try_change(self, changes: dict[int, int], keep: bool = False) -> Scored:
+        """F and key of the current allocation with `changes` (brick index -> option);
+        zone model, `keep`: keep the timing, so that `apply(changes)` next adopts it."""
         self.evaluations += 1
         ev = self.ev
         if ev.zoned:
-            return self._try_zoned(changes)
+            return self._try_zoned(changes, keep=keep)
         k0 = min(changes)
         last = max(changes)
         free = list(self.free_before[k0])
@@ -247,7 +255,24 @@ class Search:
         choice = list(self.choice)
         for k, o in changes.items():
             choice[k] = o
+        kept, self._kept = self._kept, None
+        if kept is not None and kept[0] == changes and kept[1] is self.order:
+            self._adopt(choice, kept)
+            return
         self.load(choice)
+
+    def _adopt(self, choice: list[int], kept: tuple) -> None:
+        """Zone model: load `choice` (same order) from the timing `try_change(keep=True)`
+        kept: the states before its first snapshot are the loaded ones, the rest it made
+        exactly as `_load_zoned` would."""
+        _changes, _order, snap, snapshots, ends, free, mk = kept
+        self.choice = choice
+        self.snapshots = self.snapshots[:snap] + snapshots
+        self.ends = ends
+        self.free_after = tuple(free)
+        order = list(range(self.n)) if self.order is None else self.order
+        self._loaded = (list(order), list(choice))
+        self._totals(mk, free)
 
 
 # -------------------------------------------------------------------- the market S
