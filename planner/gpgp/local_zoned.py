@@ -38,14 +38,28 @@ class ZonedLocalScheduler:
             self.position[k] = p
         self.index = {b.id: k for k, b in enumerate(problem.bricks)}
         self.mine_i = {a.id: n for n, a in enumerate(problem.agents)}[me]
-        # per position what the loop needs: brick, id, option, carriers, durations, holds
+        # per position what the loop needs: brick, id, option, carriers, durations, holds;
+        # another agent's brick is booked only in the zones a brick of mine later in the
+        # order holds (no one reads the others: my bricks' times are the same)
         self.steps = []
-        for k in self.order:
+        later: set[int] = set()            # zones my bricks after this position hold
+        self.last_mine = -1                # the position of my last brick
+        for p in range(len(self.order) - 1, -1, -1):
+            k = self.order[p]
             bid, o = problem.bricks[k].id, self.choice[k]
             agents = ev.option_agents[k][o]
-            self.steps.append((k, bid, o, agents, ev.option_durations[k][o],
-                               self.mine_i in agents, ev.option_holds[k][o],
+            holds = ev.option_holds[k][o]
+            mine = self.mine_i in agents
+            if mine:
+                later.update(holds[0], holds[3])
+                self.last_mine = max(self.last_mine, p)
+            else:
+                pz, pb, ps, qz, qb, qs = holds
+                holds = (tuple(z for z in pz if z in later), pb, ps,
+                         tuple(z for z in qz if z in later), qb, qs)
+            self.steps.append((k, bid, o, agents, ev.option_durations[k][o], mine, holds,
                                tuple((bid, a) for a in range(4))))
+        self.steps.reverse()
         self.known: dict[Key, float] = {}
         self.partner_ready: dict[str, float] = {}
         self.snapshots: list = []
@@ -80,7 +94,7 @@ class ZonedLocalScheduler:
                  ) -> LocalSchedule:
         ev = self.ev
         first = self._first_changed(known, partner_ready)
-        if self.last is not None and first >= len(self.order):
+        if self.last is not None and first > self.last_mine:
             self.known, self.partner_ready = dict(known), dict(partner_ready)
             return self.last
         snap = first // self.EVERY
@@ -106,7 +120,7 @@ class ZonedLocalScheduler:
         get = known.get
         every = self.EVERY
         steps = self.steps
-        for p in range(snap * every, len(steps)):
+        for p in range(snap * every, self.last_mine + 1):   # none of mine after it
             if p % every == 0:
                 self.snapshots.append((tuple(free), cal.copy(), my_free))
             k, bid, o, agents, d, mine, holds, keys = steps[p]
