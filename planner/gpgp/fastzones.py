@@ -6,15 +6,12 @@ per (brick, option) — carriers, durations, enables per action, pick and place 
 does the calendar look-ups and bookings inline on the zone lists.  Every comparison and
 every floating-point operation is the Evaluator's, in the Evaluator's order, so a timeline
 is bit-for-bit the Evaluator's (the solver still checks the final schedule with the plain
-Evaluator).  `retime` runs the serial schedule generation over a stretch of a priority
-order, optionally keeping a snapshot of the state every so many positions, without a call
-per brick.  The chain model is left to the Evaluator.
+Evaluator).  The chain model is left to the Evaluator.
 """
 
 from __future__ import annotations
 
 from bisect import bisect_left, bisect_right
-from typing import Sequence
 
 from planner.problem import Problem
 from planner.timing import EPS, Calendars, Evaluator
@@ -172,22 +169,3 @@ class ZoneEvaluator(Evaluator):
             for a in agents:
                 free[a] = t
         return (pu, pu_end, gw_end, t)
-
-    def retime(self, order: Sequence[int], start: int, choice: Sequence[int],
-               changes: dict[int, int], free: list[float], ends: list, cal: Calendars,
-               mk: float, snapshots: list | None = None, every: int = 0) -> float:
-        """Time the bricks at positions start.. of `order` (options: `changes`, else
-        `choice`) into `ends`, `free` and `cal`; returns the makespan, starting from `mk`.
-        With `snapshots`, (free, calendars, makespan) before every position that is a
-        multiple of `every` is appended to it."""
-        advance = self._advance_zoned
-        get = changes.get
-        for p in range(start, len(order)):
-            if snapshots is not None and p % every == 0:
-                snapshots.append((tuple(free), cal.copy(), mk))
-            k = order[p]
-            e = advance(k, get(k, choice[k]), free, ends, cal, True)
-            ends[k] = e
-            if e[3] > mk:
-                mk = e[3]
-        return mk
