@@ -28,15 +28,30 @@ def _mission(name: str):
     return load_mission(MISSIONS / f"{name}.yaml")
 
 
+def _live_state(mission, kind: str):
+    """Re-planning from a live state: later ready times, or a UAV dead (tests/test_state.py)."""
+    from planner.state import AgentState, MissionState
+    if kind == "ready":
+        t, placed, out, taken = 60.0, ("B1.1", "B1.2"), (), {"red": (0,), "green": (0,)}
+        ready = {"uav1": 120.0, "uav2": 60.0, "uav3": 60.0, "ugv1": 90.0}
+    else:
+        t, placed, out = 100.0, ("B1.1", "B1.2", "B1.3"), ("uav3",)
+        taken, ready = {"red": (0,), "green": (0,), "orange": (0,)}, {}
+    agents = tuple(AgentState(a.id, a.id not in out, None, ready.get(a.id, t), None,
+                              "died" if a.id in out else "") for a in mission.agents)
+    return MissionState(mission.sha256, t, 1, placed, (), agents, taken, {})
+
+
 def digest(name: str, model: str, variant: str = "mortar", seed: int = 0,
-           criteria: tuple[float, ...] = ()) -> tuple[str, str]:
+           criteria: tuple[float, ...] = (), state: str = "") -> tuple[str, str]:
     """sha256 of the plan JSON (planning time left out; for a generated mission also its
     file's hash, which names this checkout's agent configs) and of the message log."""
     m = _mission(name)
     if criteria:
         m = m.with_criteria(*criteria)
     plan, result = plan_mission(m, "gpgp", SolveOptions(variant=variant, seed=seed, trace=True,
-                                                         model=model))
+                                                         model=model),
+                                state=_live_state(m, state) if state else None)
     d = plan_to_dict(plan)
     d["metrics"].pop("planning_time_s")
     if name.startswith("scale"):
@@ -45,7 +60,8 @@ def digest(name: str, model: str, variant: str = "mortar", seed: int = 0,
             hashlib.sha256(json.dumps(result.trace, sort_keys=True).encode()).hexdigest()[:16])
 
 
-# computed with the code before the speed-ups (main at 2cb29a2): (plan, message log)
+# computed with the code before the speed-ups (main at 2cb29a2): (mission, model, variant,
+# seed, criteria[, state]) -> (plan, message log)
 PINNED = {
     ('paper_mission1', 'zones', 'mortar', 0, ()): ('722be907583ffdd7', '38132fdad148f39e'),
     ('paper_mission1', 'zones', 'mortar', 3, (0, 1, 0)): ('b57f66698b282b3e', 'f928f28db62173cf'),
@@ -56,13 +72,16 @@ PINNED = {
     ('mbzirc2020', 'chain', 'mortar', 0, ()): ('f7acfaf75b5e5255', '311503cb5a9bd2b3'),
     ('scale60x6s4', 'zones', 'mortar', 0, ()): ('5fcfa649315949d5', 'dd2f6f54d1e35d78'),
     ('scale30x10s2', 'zones', 'mortar', 1, (0.35, 0.15, 0.5)): ('9b79afa1792c1519', 'b1c940fcaf84b693'),
+    # re-planning from a live state
+    ('paper_mission2', 'zones', 'mortar', 0, (), 'ready'): ('f38674566703a00d', 'ec9eff2b3deaf3a0'),
+    ('paper_mission2', 'zones', 'mortar', 0, (), 'dead'): ('0703943e6cb846c4', 'ea77f134ac3efdd9'),
+    ('paper_mission2', 'chain', 'mortar', 0, (), 'dead'): ('dc0a3a20e05aa288', 'f496a18cf0959d75'),
 }
 
 
 @pytest.mark.parametrize("case", sorted(PINNED))
 def test_plans_and_messages_are_unchanged(case):
-    name, model, variant, seed, crit = case
-    assert digest(name, model, variant, seed, crit) == PINNED[case], (
+    assert digest(*case) == PINNED[case], (
         "the plan or the agents' messages differ from the pinned ones: a speed-up must not "
         "change a plan (if the plan is meant to change, re-pin with tests/test_gpgp_speed.py)")
 
