@@ -63,9 +63,15 @@ def solve_assignment(values: Sequence[Sequence[float | None]], eps: float = 1e-1
     cols = [0] * m
 
     def bound(row: int) -> float:
+        # per row the best free column: the first free one in the row's order (best first)
         total = 0.0
         for i in range(row, m):
-            total += max((square[i][j] for j in range(m) if not used[j]), default=NEG)
+            for j in order[i]:
+                if not used[j]:
+                    total += square[i][j]
+                    break
+            else:
+                total += NEG
         return total
 
     def dfs(row: int, value: float) -> None:
