@@ -47,10 +47,20 @@ class Search:
         self.span = span
         self.evaluations = 0
         self.steps = 0              # brick timings done by try_change (the work measure)
+        self._loaded = None         # zone model: (order, choice) of the last load
+        self._kept = None           # zone model: the timing try_change(keep=True) kept
+        self._pred_sets: list[set[int]] | None = None
         self.load(choice)
+
+    def pred_sets(self) -> list[set[int]]:
+        """Per brick the bricks it waits for (any action), computed once."""
+        if self._pred_sets is None:
+            self._pred_sets = [{i for lst in per for i, _a, _d in lst} for per in self.ev.preds]
+        return self._pred_sets
 
     # ---------------------------------------------------------------- full state
     def load(self, choice: Sequence[int], order: Sequence[int] | None = None) -> None:
+        self._kept = None
         self.choice = list(choice)
         if order is not None:
             self.order = list(order)
@@ -94,26 +104,44 @@ class Search:
     def _load_zoned(self) -> None:
         """Zone model: a change can move any brick after it in the priority order (the
         calendars), none before it; the state (agents free, calendars, makespan so far) is
-        kept every SNAPSHOT positions so that a change re-times from there on."""
+        kept every SNAPSHOT positions so that a change re-times from there on.  A load
+        after a change re-times from the kept state before the first position whose brick
+        or option differs from the last load (the states before it are the same)."""
         ev = self.ev
         order = list(range(self.n)) if self.order is None else self.order
         self.position = [0] * self.n
         for p, k in enumerate(order):
             self.position[k] = p
-        free = ev.start_free()
-        cal = ev.new_calendars()
-        ends: list = [None] * self.n
-        self.snapshots = []
-        mk = 0.0
-        for p, k in enumerate(order):
+        snap = 0
+        if self._loaded is not None and self.n:
+            old_order, old_choice = self._loaded
+            choice, n = self.choice, self.n
+            p = 0
+            while p < n and order[p] == old_order[p] and choice[order[p]] == old_choice[order[p]]:
+                p += 1
+            snap = min(p, n - 1) // self.SNAPSHOT
+        if snap == 0:
+            free = ev.start_free()
+            cal = ev.new_calendars()
+            ends: list = [None] * self.n
+            mk = 0.0
+        else:
+            free_t, cal0, mk = self.snapshots[snap]
+            free, cal = list(free_t), cal0.copy()
+            ends = list(self.ends)
+        self.snapshots = self.snapshots[:snap] if snap else []
+        advance = ev._advance_zoned          # the zone model's advance, without the dispatch
+        for p in range(snap * self.SNAPSHOT, self.n):
+            k = order[p]
             if p % self.SNAPSHOT == 0:
                 self.snapshots.append((tuple(free), cal.copy(), mk))
-            e = ev.advance(k, self.choice[k], free, ends, cal)
+            e = advance(k, self.choice[k], free, ends, cal, True)
             ends[k] = e
             if e[3] > mk:
                 mk = e[3]
         self.ends = ends
         self.free_after = tuple(free)
+        self._loaded = (list(order), list(self.choice))
         self._totals(mk, free)
 
     def try_reorder(self, order: Sequence[int], p0: int) -> Scored:
@@ -123,7 +151,7 @@ class Search:
         return self._try_zoned({}, order, p0)
 
     def _try_zoned(self, changes: dict[int, int], order: Sequence[int] | None = None,
-                   p0: int | None = None) -> Scored:
+                   p0: int | None = None, keep: bool = False) -> Scored:
         ev = self.ev
         choice = self.choice
         q, c = self.q, self.c
@@ -140,13 +168,19 @@ class Search:
         if order is None:
             order = range(self.n) if self.order is None else self.order
         start = snap * self.SNAPSHOT
+        advance = ev._advance_zoned          # the zone model's advance, without the dispatch
+        kept = [] if keep else None
         for p in range(start, self.n):
             k = order[p]
-            e = ev.advance(k, changes.get(k, choice[k]), free, ends, cal)
+            if kept is not None and p % self.SNAPSHOT == 0:
+                kept.append((tuple(free), cal.copy(), mk))
+            e = advance(k, changes.get(k, choice[k]), free, ends, cal, True)
             ends[k] = e
             if e[3] > mk:
                 mk = e[3]
         self.steps += self.n - start
+        if kept is not None:        # what loading this allocation would compute
+            self._kept = (dict(changes), self.order, snap, kept, ends, free, mk)
         return self._scored(q, mk, c, sum(free), self._load_sq(changes))
 
     def try_plan(self, choice: Sequence[int], order: Sequence[int] | None) -> Scored:
@@ -182,12 +216,13 @@ class Search:
         return self.load_sq + sum((busy[a] + d) ** 2 - busy[a] ** 2 for a, d in delta.items())
 
     # ---------------------------------------------------------------- changes
-    def try_change(self, changes: dict[int, int]) -> Scored:
-        """F and key of the current allocation with `changes` (brick index -> option)."""
+    def try_change(self, changes: dict[int, int], keep: bool = False) -> Scored:
+        """F and key of the current allocation with `changes` (brick index -> option);
+        zone model, `keep`: keep the timing, so that `apply(changes)` next adopts it."""
         self.evaluations += 1
         ev = self.ev
         if ev.zoned:
-            return self._try_zoned(changes)
+            return self._try_zoned(changes, keep=keep)
         k0 = min(changes)
         last = max(changes)
         free = list(self.free_before[k0])
@@ -220,7 +255,24 @@ class Search:
         choice = list(self.choice)
         for k, o in changes.items():
             choice[k] = o
+        kept, self._kept = self._kept, None
+        if kept is not None and kept[0] == changes and kept[1] is self.order:
+            self._adopt(choice, kept)
+            return
         self.load(choice)
+
+    def _adopt(self, choice: list[int], kept: tuple) -> None:
+        """Zone model: load `choice` (same order) from the timing `try_change(keep=True)`
+        kept: the states before its first snapshot are the loaded ones, the rest it made
+        exactly as `_load_zoned` would."""
+        _changes, _order, snap, snapshots, ends, free, mk = kept
+        self.choice = choice
+        self.snapshots = self.snapshots[:snap] + snapshots
+        self.ends = ends
+        self.free_after = tuple(free)
+        order = list(range(self.n)) if self.order is None else self.order
+        self._loaded = (list(order), list(choice))
+        self._totals(mk, free)
 
 
 # -------------------------------------------------------------------- the market S
@@ -338,23 +390,37 @@ def order_moves(search: Search, bricks: Iterable[int], window: int) -> list[tupl
     """Zone model: move a brick up to `window` places earlier or later in the priority
     order, never past a brick it enables or is enabled by.  Each candidate is ("order",
     {brick: its option}, (new order, first changed position))."""
-    ev = search.ev
-    order = list(range(search.n)) if search.order is None else list(search.order)
-    preds = [{i for lst in per for i, _a, _d in lst} for per in ev.preds]
+    return [_order_move(search, spec) for spec in order_move_specs(search, bricks, window)]
+
+
+def order_move_specs(search: Search, bricks: Iterable[int], window: int,
+                     ) -> list[tuple[int, int, int]]:
+    """`order_moves` as (brick, its position, its new position), without building the
+    orders (`_order_move` builds one)."""
+    order = list(range(search.n)) if search.order is None else search.order
+    preds = search.pred_sets()
     out = []
     for k in bricks:
         p = search.position[k]
         for q in range(p - 1, max(-1, p - window - 1), -1):      # earlier
             if order[q] in preds[k]:
                 break
-            new = order[:q] + [k] + order[q:p] + order[p + 1:]
-            out.append(("order", {k: search.choice[k]}, (new, q)))
+            out.append((k, p, q))
         for q in range(p + 1, min(search.n, p + window + 1)):    # later
             if k in preds[order[q]]:
                 break
-            new = order[:p] + order[p + 1:q + 1] + [k] + order[q + 1:]
-            out.append(("order", {k: search.choice[k]}, (new, p)))
+            out.append((k, p, q))
     return out
+
+
+def _order_move(search: Search, spec: tuple[int, int, int]) -> tuple:
+    k, p, q = spec
+    order = list(range(search.n)) if search.order is None else list(search.order)
+    if q < p:
+        new = order[:q] + [k] + order[q:p] + order[p + 1:]
+        return ("order", {k: search.choice[k]}, (new, q))
+    new = order[:p] + order[p + 1:q + 1] + [k] + order[q + 1:]
+    return ("order", {k: search.choice[k]}, (new, p))
 
 
 def _option_of(ev: Evaluator, k: int, agents: tuple[int, ...]) -> int | None:
@@ -372,11 +438,14 @@ def best_moves(search: Search, bricks: Iterable[int], window: int, count: int,
     base = search.current.key
     found = []
     bricks = list(bricks)
-    candidates = [(kind, changes, None) for kind, changes in moves(search, bricks, window)]
-    if search.ev.zoned:
-        candidates += order_moves(search, bricks, window)
+    candidates: list = [(kind, changes, None) for kind, changes in moves(search, bricks, window)]
+    if search.ev.zoned:            # orders are built for the sampled candidates only
+        candidates += [("order", None, spec) for spec in order_move_specs(search, bricks, window)]
     if sample is not None and len(candidates) > sample[0]:
-        candidates = sample[1].sample(candidates, sample[0])
+        # the same draw as sampling the candidates themselves: sample picks by index
+        candidates = [candidates[j] for j in sample[1].sample(range(len(candidates)),
+                                                              sample[0])]
+    candidates = [_order_move(search, c[2]) if c[1] is None else c for c in candidates]
     for kind, changes, order in candidates:
         if order is None:
             gain = search.try_change(changes).key - base
@@ -427,12 +496,13 @@ def list_schedule(ev: Evaluator, allowed: Allowed | None = None, rule: str = "fi
     choice = [0] * n
     order: list[int] = []
     mk = 0.0
+    advance = ev._advance_zoned if ev.zoned else ev.advance   # without the dispatch
     while ready:
         best = None
         for k in ready:
             mine = None
             for o in allowed[k]:
-                e = ev.advance(k, o, free, ends, cal, commit=False)
+                e = advance(k, o, free, ends, cal, False)
                 bid = ev.wq * ev.option_quality[k][o] - ev.wc * ev.option_cost[k][o] \
                     - ev.wd * (max(mk, e[3]) - mk)
                 rank = (-bid, e[3], o)
@@ -441,14 +511,14 @@ def list_schedule(ev: Evaluator, allowed: Allowed | None = None, rule: str = "fi
             if rule == "finish":
                 key = (mine[0][1], k)
             elif rule == "start":
-                e = ev.advance(k, mine[1], free, ends, cal, commit=False)
+                e = advance(k, mine[1], free, ends, cal, False)
                 key = (e[0], mine[0][1], k)
             else:
                 key = (mine[0], k)
             if best is None or key < best[0]:
                 best = (key, None, k, mine[1])
         _f, _r, k, o = best
-        ends[k] = ev.advance(k, o, free, ends, cal)
+        ends[k] = advance(k, o, free, ends, cal, True)
         mk = max(mk, ends[k][3])
         choice[k] = o
         order.append(k)
