@@ -60,21 +60,22 @@ def digest(name: str, model: str, variant: str = "mortar", seed: int = 0,
             hashlib.sha256(json.dumps(result.trace, sort_keys=True).encode()).hexdigest()[:16])
 
 
-# computed with the code before the speed-ups (main at 2cb29a2): (mission, model, variant,
+# computed with the code before the speed-ups (main at cce013f, with the cruise layers and
+# vehicle limits of the lease executive; first pinned at 2cb29a2): (mission, model, variant,
 # seed, criteria[, state]) -> (plan, message log)
 PINNED = {
-    ('paper_mission1', 'zones', 'mortar', 0, ()): ('722be907583ffdd7', '38132fdad148f39e'),
-    ('paper_mission1', 'zones', 'mortar', 3, (0, 1, 0)): ('b57f66698b282b3e', 'f928f28db62173cf'),
-    ('paper_mission2', 'zones', 'mortar', 0, ()): ('faed39f01eaad71a', 'fe7b7ea3b1783361'),
-    ('paper_mission2', 'zones', 'paper', 0, ()): ('076676be33bb9539', '1b4e4fae269cdeb6'),
+    ('paper_mission1', 'zones', 'mortar', 0, ()): ('f53f9525b35f24e2', 'bfccac4cb43ae950'),
+    ('paper_mission1', 'zones', 'mortar', 3, (0, 1, 0)): ('e7b6900719e4b89a', '7dbc016fa904866b'),
+    ('paper_mission2', 'zones', 'mortar', 0, ()): ('86b96202ef8ab0df', '03af255741252966'),
+    ('paper_mission2', 'zones', 'paper', 0, ()): ('b843bced81132af4', '48d5880b5568bbe5'),
     ('paper_mission2', 'chain', 'mortar', 0, ()): ('0a2790240b17d0a6', '2760a399d13d94d0'),
-    ('mbzirc2020', 'zones', 'mortar', 0, ()): ('6a901669b848cf24', '7ea5120547ffbc3b'),
+    ('mbzirc2020', 'zones', 'mortar', 0, ()): ('91983e44faa417de', 'b4fe71fcde3bd11d'),
     ('mbzirc2020', 'chain', 'mortar', 0, ()): ('f7acfaf75b5e5255', '311503cb5a9bd2b3'),
-    ('scale60x6s4', 'zones', 'mortar', 0, ()): ('5fcfa649315949d5', 'dd2f6f54d1e35d78'),
-    ('scale30x10s2', 'zones', 'mortar', 1, (0.35, 0.15, 0.5)): ('9b79afa1792c1519', 'b1c940fcaf84b693'),
+    ('scale60x6s4', 'zones', 'mortar', 0, ()): ('0856210ac01f08b5', '16b76b2e707d7342'),
+    ('scale30x10s2', 'zones', 'mortar', 1, (0.35, 0.15, 0.5)): ('1915df2cd30aaaef', '4382e79ca2c4c708'),
     # re-planning from a live state
-    ('paper_mission2', 'zones', 'mortar', 0, (), 'ready'): ('f38674566703a00d', 'ec9eff2b3deaf3a0'),
-    ('paper_mission2', 'zones', 'mortar', 0, (), 'dead'): ('0703943e6cb846c4', 'ea77f134ac3efdd9'),
+    ('paper_mission2', 'zones', 'mortar', 0, (), 'ready'): ('b832910c5fa5b227', '6a6d692de78ef3f3'),
+    ('paper_mission2', 'zones', 'mortar', 0, (), 'dead'): ('724a1e14cb69e6d4', 'aea2346868877ec8'),
     ('paper_mission2', 'chain', 'mortar', 0, (), 'dead'): ('dc0a3a20e05aa288', 'f496a18cf0959d75'),
 }
 
