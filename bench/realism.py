@@ -171,26 +171,8 @@ def _finite_max(xs) -> float:
 
 def read_runs(path: Path) -> list[Run]:
     """Rows of a CSV written by this benchmark, back as Runs (to re-render a report)."""
-    import csv
-    from dataclasses import fields
-
-    kinds = {f.name: f.type for f in fields(Run)}
-    out = []
-    with open(path, newline="", encoding="utf-8") as fh:
-        for row in csv.DictReader(fh):
-            values = {}
-            for k, v in row.items():
-                t = kinds.get(k)
-                if t == "bool":
-                    values[k] = v == "True"
-                elif t == "int":
-                    values[k] = int(v)
-                elif t == "float":
-                    values[k] = float(v) if v != "" else math.nan
-                else:
-                    values[k] = v
-            out.append(Run(**values))
-    return out
+    from bench.report import read_csv_rows
+    return read_csv_rows(Run, path)
 
 
 def _cm(x: float) -> str:

@@ -122,13 +122,23 @@ def write_csv(rows: list, path: str | Path) -> Path:
 
 
 def read_csv_rows(cls, path: str | Path) -> list:
-    """Rows of a dataclass of plain fields (int, float, str, bool) back from write_csv."""
-    kinds = {"int": int, "float": float, "str": str,
-             "bool": lambda v: v.strip().lower() == "true"}
-    types = {f.name: kinds[str(f.type)] for f in fields(cls)}
+    """Rows of a dataclass of plain fields (int, float, str, bool, or one of them | None)
+    back from write_csv: an empty cell is None where the field allows it, else NaN for a
+    float and "" for a string."""
+    def value(kind: str, text: str) -> Any:
+        if text == "" and "None" in kind:
+            return None
+        if "bool" in kind:
+            return text == "True"
+        if kind.startswith("int"):
+            return int(text)
+        if "float" in kind:
+            return float(text) if text != "" else math.nan
+        return text
+    kinds = {f.name: str(f.type) for f in fields(cls)}
     with open(path, newline="", encoding="utf-8") as f:
-        return [cls(**{k: types[k](v) if v != "" or types[k] is str else math.nan
-                       for k, v in row.items()}) for row in csv.DictReader(f)]
+        return [cls(**{k: value(kinds[k], v) for k, v in row.items()})
+                for row in csv.DictReader(f)]
 
 
 def _cell(v: Any) -> Any:

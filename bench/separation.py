@@ -121,18 +121,5 @@ def main(missions: list[str], runs: int, seed: int, speedup: float, arm, locate,
 
 def read_runs(path) -> list[Run]:
     """Runs back from a per-run CSV (to render several benchmark runs in one section)."""
-    import csv
-
-    def value(name, text):
-        kind = Run.__dataclass_fields__[name].type
-        if text == "":
-            return None
-        if "bool" in kind:
-            return text == "True"
-        if kind.startswith("int"):
-            return int(text)
-        if "float" in kind:
-            return float(text)
-        return text
-    with open(path, encoding="utf-8") as f:
-        return [Run(**{k: value(k, v) for k, v in row.items()}) for row in csv.DictReader(f)]
+    from bench.report import read_csv_rows
+    return read_csv_rows(Run, path)
