@@ -149,10 +149,11 @@ class NetAirspace(Airspace):
         here = self.board.positions.get(holder)
         if here is None:
             return None
-        brick = next((bk for a, (_, bk) in self.board.requests.items() if a == holder), None)
-        for other, xy in ((a, xy) for a, xy, _ in self._columns(holder)
-                          if xy in self.board.in_the_way(holder, here[:2], brick)):
-            return Request(other, (self._column_lease(other, xy),), None)
+        brick = self.board.requests.get(holder, (None, None))[1]
+        spots = self.board.in_the_way(holder, here[:2], brick)
+        for other, xy, _ in self._columns(holder):
+            if xy in spots:
+                return Request(other, (self._column_lease(other, xy),), None)
         return None
 
     def free_spot(self, holder: str, lease: Lease, park: bool = False) -> bool:
