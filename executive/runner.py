@@ -83,6 +83,7 @@ class Runner:
         self._program: Iterator | None = None
         self.expect_mode: str | None = None      # the mode we fly in (OFFBOARD / GUIDED)
         self._mode_seen = False
+        self._armed_seen = False
         # re-planning (executive/replan.py): out of the team, hovering until a new plan,
         # hover once the current action is done; prepare() runs once per execution
         self.out = False
@@ -133,6 +134,7 @@ class Runner:
         if not self.out:                # a retiring vehicle is only told to land and watched
             self.check_battery()
             self.check_mode()
+            self.check_armed()
             self.check_payload()
         pos = self.position()
         if pos is not None and not self.out:        # an out vehicle claims no space
@@ -153,6 +155,7 @@ class Runner:
         """From now on the vehicle must stay in `mode` (None: no longer watched)."""
         self.expect_mode = mode
         self._mode_seen = False
+        self._armed_seen = False
 
     def check_mode(self) -> None:
         """Fail if the vehicle left the mode we fly in (its failsafe or a pilot took over)."""
@@ -165,6 +168,18 @@ class Runner:
             raise self.fail(f"the vehicle left {self.expect_mode} (now {mode}): its failsafe "
                             "or a pilot took over — not fighting it" + self.vehicle_says(),
                             "mode_lost")
+
+    def check_armed(self) -> None:
+        """Fail (vehicle_lost) if the vehicle we fly disarms: its land detector found it on
+        the ground where the plan has it in the air, or it fell."""
+        if self.expect_mode is None:
+            return
+        armed = self.link.tel.armed
+        if armed:
+            self._armed_seen = True
+        elif armed is False and self._armed_seen:
+            raise self.fail("the vehicle disarmed while flying the plan" + self.vehicle_says(),
+                            "vehicle_lost")
 
     def vehicle_says(self, within_s: float = 5.0) -> str:
         """The vehicle's latest STATUSTEXT of the last seconds (why it changed mode)."""

@@ -12,12 +12,12 @@ from __future__ import annotations
 import math
 from typing import Iterator
 
-from executive import geofence
+from executive import geofence, stale
 from executive.airspace import Lease, disc, path, use_key
 from executive.leasing import Leasing
 from executive.runner import STREAM_BEFORE_OFFBOARD_S, ActionFailed, Runner
 from executive.settle import SettleRule, SettleWindow, Verdict
-from executive.trajectory import Limits, Motion, State, plan_motion
+from executive.trajectory import Limits, State, plan_motion
 from mavlink_iface import frames
 from mavlink_iface.telemetry import GRIPPER_HOLDING, IN_AIR, ON_GROUND, TAKEOFF
 from planner.plan import Action
@@ -44,6 +44,7 @@ class UavRunner(Leasing, Runner):
         self.trim: tuple[float, float, float] = (0.0, 0.0, 0.0)   # learned hover offset
         self.trim_t: float | None = None
         self.carrying: str | None = None       # brick held since its grasp was confirmed
+        self.floor_z: float | None = None      # a descent's floor for stale setpoints
 
     # -- frame ----------------------------------------------------------------------------
     def frame_home(self) -> tuple[float, float, float]:
@@ -62,11 +63,18 @@ class UavRunner(Leasing, Runner):
         if self.sp is None:
             return
         h, sp = self.frame_home(), geofence.guard_setpoint(self, self.sp)
+        sp = stale.cap_descent(sp, self.stale_floor())
         self.check_inside(sp.pos)
         self.link.send_position_target(frames.enu_to_ned(sp.pos, h),
                                        frames.enu_vec_to_ned(sp.vel),
                                        frames.enu_vec_to_ned(sp.acc),
                                        frames.yaw_enu_to_ned(self.sp_yaw))
+
+    def stale_floor(self) -> float:
+        """The lowest rest point a setpoint may have (executive/stale.py): the current
+        descent's floor, and above the arena floor in any case."""
+        ground = geofence.GROUND_Z + stale.GROUND_CLEARANCE_M
+        return ground if self.floor_z is None else max(ground, self.floor_z)
 
     def start_stream(self) -> None:
         if self.sp is None:
@@ -100,15 +108,17 @@ class UavRunner(Leasing, Runner):
     # -- motion ---------------------------------------------------------------------------
     def fly(self, goal, step: str, sync: bool = True) -> Iterator:
         """One jerk-limited leg from the current setpoint to rest at `goal`."""
-        start = self.sp
-        own = plan_motion(start, goal, self.limits)
-        motion: Motion = own
+        start, floor = self.sp, self.floor_z
+        base = plan_motion(start, goal, self.limits)
+        own = base if floor is None else stale.slowed(base, floor)
+        motion = own
         t0 = self.now
         if sync and self.current is not None and self.current.partners:
             r = yield from self.meet(step, own.duration)
             t0 = r.start_t
             if r.duration > own.duration + 1e-3:
-                motion = plan_motion(start, goal, self.limits, minimum_duration=r.duration)
+                motion = plan_motion(start, goal, self.limits, minimum_duration=r.duration) \
+                    if floor is None else stale.slowed(base, floor, duration=r.duration)
         while True:
             t = self.now - t0
             self.sp = motion.at(t)
@@ -117,7 +127,16 @@ class UavRunner(Leasing, Runner):
             yield
         self.sp = State(tuple(goal))
 
+    def descend(self, low, step: str, sync: bool = True) -> Iterator:
+        """The leg down to rest at `low` (over a brick or a slot), flown so that a stale
+        setpoint cannot bring the vehicle lower than the gripper's compliance below `low`
+        (executive/stale.py)."""
+        goal = self.trimmed(low)
+        self.floor_z = goal[2] - self.cfg.gripper.compliance
+        yield from self.fly(goal, step, sync=sync)
+
     def climb_to(self, z: float, step: str) -> Iterator:
+        self.floor_z = None
         p = self.sp.pos
         if abs(p[2] - z) > 0.05 or (self.current and self.current.partners):
             yield from self.fly((p[0], p[1], z), step)
@@ -488,8 +507,8 @@ class UavRunner(Leasing, Runner):
             if keep and self.link.tel.gripper not in (None, GRIPPER_HOLDING):
                 keep = False                       # its end slipped meanwhile: grab again here
             if not keep:
-                yield from self.fly(self.trimmed(low), "descend" if attempt == 0
-                                    else f"descend{attempt}", sync=not solo)
+                yield from self.descend(low, "descend" if attempt == 0
+                                        else f"descend{attempt}", sync=not solo)
                 yield from self.settle("over the brick", low)
             yield from self.meet("grab" if attempt == 0 else f"grab{attempt}")
             if keep:
@@ -553,7 +572,7 @@ class UavRunner(Leasing, Runner):
         yaw = math.radians(a.yaw_deg)
         low = self.body_point((a.target[0], a.target[1], self._grip_height(a, PLACE_CLEARANCE_M)),
                               yaw)
-        yield from self.fly(self.trimmed(low), "descend")
+        yield from self.descend(low, "descend")
         yield from self.settle("over the slot", low)
         if self.link.tel.gripper is not None and self.link.tel.gripper != GRIPPER_HOLDING \
                 and self.cfg.gripper.confirm == "gripper_state":

@@ -73,6 +73,7 @@ class Gripper:
     offset: tuple[float, float, float] = (0.0, 0.0, -0.3)
     confirm: str = "gripper_state"
     instance: int = 1
+    compliance: float = 0.15     # m the gripping point may be pressed below its goal unharmed
 
 
 @dataclass(frozen=True)
@@ -286,6 +287,7 @@ def parse_agent_config(data: object, problems: list[Problem], file: str = "") ->
         offset=_bounded(g, "offset", g.vector("offset", 3, default_offset), MAX_RADIUS),
         confirm=g.string("confirm", "gripper_state", choices=GRASP_CONFIRM),
         instance=g.integer("instance", 1, minimum=1, maximum=255),
+        compliance=g.number("compliance", 0.15, minimum=0.0, maximum=1.0),
     )
     g.finish()
 

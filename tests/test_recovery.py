@@ -94,11 +94,6 @@ def test_a_failsafe_hold_is_taken_back_a_pilot_is_not_fought():
     assert d.agent_out and d.command == ""
 
 
-@pytest.mark.xfail(strict=False, reason=(
-    "known bug since the lease executive's merge, about half the runs: uav2 descends in its "
-    "PD of B1.2 when the outage starts and reaches the ground (z 0.00, 0.5 m below its settle "
-    "goal) without its offboard loss being seen; it cannot settle and goes out "
-    "(settle_failed). Issue 10 note, 2026-12-16"))
 def test_after_an_outage_the_failsafe_hold_is_taken_back_and_the_wall_built(mission, plan,
                                                                             tmp_path):
     # a 20 s outage (2 s of wall time at 10x) outlasts PX4's offboard-loss timeout (1 s):
