@@ -62,20 +62,22 @@ def digest(name: str, model: str, variant: str = "mortar", seed: int = 0,
 
 # computed with the code before the speed-ups (main at cce013f, with the cruise layers and
 # vehicle limits of the lease executive; first pinned at 2cb29a2): (mission, model, variant,
-# seed, criteria[, state]) -> (plan, message log)
+# seed, criteria[, state]) -> (plan, message log).  The zone model's mortar cases re-pinned
+# when trade round 0 became the drawn list schedules (planner/gpgp/construct.py: new plans
+# by design); the chain and paper-variant cases are the old pins, unchanged.
 PINNED = {
-    ('paper_mission1', 'zones', 'mortar', 0, ()): ('f53f9525b35f24e2', 'bfccac4cb43ae950'),
-    ('paper_mission1', 'zones', 'mortar', 3, (0, 1, 0)): ('e7b6900719e4b89a', '7dbc016fa904866b'),
-    ('paper_mission2', 'zones', 'mortar', 0, ()): ('86b96202ef8ab0df', '03af255741252966'),
+    ('paper_mission1', 'zones', 'mortar', 0, ()): ('0335529b4eae396e', 'ed346992255100d2'),
+    ('paper_mission1', 'zones', 'mortar', 3, (0, 1, 0)): ('981ebab78609900d', 'ea778872fb651384'),
+    ('paper_mission2', 'zones', 'mortar', 0, ()): ('e2ebf2b586d309e1', 'aa5445f2e9734c61'),
     ('paper_mission2', 'zones', 'paper', 0, ()): ('b843bced81132af4', '48d5880b5568bbe5'),
     ('paper_mission2', 'chain', 'mortar', 0, ()): ('0a2790240b17d0a6', '2760a399d13d94d0'),
-    ('mbzirc2020', 'zones', 'mortar', 0, ()): ('91983e44faa417de', 'b4fe71fcde3bd11d'),
+    ('mbzirc2020', 'zones', 'mortar', 0, ()): ('7045b7be597db182', '5aaa3fa8e8eedec9'),
     ('mbzirc2020', 'chain', 'mortar', 0, ()): ('f7acfaf75b5e5255', '311503cb5a9bd2b3'),
-    ('scale60x6s4', 'zones', 'mortar', 0, ()): ('0856210ac01f08b5', '16b76b2e707d7342'),
-    ('scale30x10s2', 'zones', 'mortar', 1, (0.35, 0.15, 0.5)): ('1915df2cd30aaaef', '4382e79ca2c4c708'),
+    ('scale60x6s4', 'zones', 'mortar', 0, ()): ('c04cccfd980f4393', 'dc97d9436350e2c4'),
+    ('scale30x10s2', 'zones', 'mortar', 1, (0.35, 0.15, 0.5)): ('e9ff9b6869139447', 'd9c5df4bfbf57f91'),
     # re-planning from a live state
-    ('paper_mission2', 'zones', 'mortar', 0, (), 'ready'): ('b832910c5fa5b227', '6a6d692de78ef3f3'),
-    ('paper_mission2', 'zones', 'mortar', 0, (), 'dead'): ('724a1e14cb69e6d4', 'aea2346868877ec8'),
+    ('paper_mission2', 'zones', 'mortar', 0, (), 'ready'): ('5ecb5457b133b93b', '25d038445a72e27c'),
+    ('paper_mission2', 'zones', 'mortar', 0, (), 'dead'): ('f4f0daf6635d7bbd', 'b354952e93f8d8fe'),
     ('paper_mission2', 'chain', 'mortar', 0, (), 'dead'): ('dc0a3a20e05aa288', 'f496a18cf0959d75'),
 }
 

@@ -27,7 +27,7 @@ from collections import defaultdict
 from typing import Any
 
 from planner.domain import ACTIONS
-from planner.gpgp import market, referee
+from planner.gpgp import construct, market, referee
 from planner.gpgp.fastzones import ZoneEvaluator
 from planner.gpgp.local_zoned import ZonedLocalScheduler
 from planner.gpgp.messages import (Assessment, Commitment, Commitments, Decisions, Hello,
@@ -255,6 +255,7 @@ class PlanningAgent:
         self.best_choice = list(self.choice)
         self.best_order = self.order
         self.best_key = self.search.current.key
+        self.plan_starts: list[tuple[list[int], list[int]]] = []   # drawn plans not taken
         self.trade_round = 0
         self.phase = "trade"
         self._propose()
@@ -278,6 +279,11 @@ class PlanningAgent:
                 gain = s.try_change(changes).key - s.current.key
                 if gain > p.eps:
                     proposals.append(self._proposal("market", changes, gain))
+        if self.trade_round == 0 and self.ev.zoned and p.zone_draw_work > 0 \
+                and p.zone_draw_samples > 0:          # round 0: whole plans, no moves
+            self._propose_drawn(proposals)
+            self._broadcast(TradeProposals(self.id, 0, tuple(proposals), s.steps))
+            return
         mine = [k for k in range(s.n) if self._lead(k)]
         sample = None
         if self.ev.zoned:           # a seeded sample of the candidates (the same every run)
@@ -291,6 +297,24 @@ class PlanningAgent:
             proposals.append(self._proposal(kind, changes, gain, order))
         self._broadcast(TradeProposals(self.id, self.trade_round, tuple(proposals),
                                        s.steps))
+
+    def _propose_drawn(self, proposals: list[Proposal]) -> None:
+        """Zone model, trade round 0: my share of the drawn list schedules (my own seeded
+        draws, so the team's shares differ); the best, if it beats the allocation, goes
+        out as a whole plan (every brick's carriers and the priority order)."""
+        p = self.params
+        s = self.search
+        size = len(self.team)
+        built = construct.best_drawn(self.ev, random.Random(f"{self.seed}:{self.id}:draw"),
+                                     p.zone_draw_work // size,
+                                     max(1, p.zone_draw_samples // size), p.zone_draw_tail,
+                                     p.zone_draw_key_noise, p.zone_draw_bid_noise)
+        if built is None:
+            return
+        gain = s.try_plan(built.choice, built.order).key - s.current.key
+        if gain > p.eps:
+            proposals.append(self._proposal("plan", dict(enumerate(built.choice)), gain,
+                                            built.order))
 
     def _proposal(self, kind: str, changes: dict[int, int], gain: float,
                   order: list[int] | None = None) -> Proposal:
@@ -326,6 +350,8 @@ class PlanningAgent:
                 if s.try_plan(choice, order).key > s.current.key + p.eps:
                     s.load(choice, order)
                     accepted += 1
+                elif len(self.plan_starts) < p.zone_draw_starts:
+                    self.plan_starts.append((choice, order))    # a later descent's start
             elif s.try_change(changes, keep=True).key > s.current.key + p.eps:
                 s.apply(changes)
                 accepted += 1
@@ -350,6 +376,11 @@ class PlanningAgent:
             self._propose()
             return
         self.stall = 0
+        if not accepted and not out_of_budget and self.plan_starts:
+            choice, order = self.plan_starts.pop(0)     # descend from the next drawn plan
+            s.load(choice, order)
+            self._propose()
+            return
         if not accepted and self.stats["restarts"] < p.trade_restarts and not out_of_budget:
             self.stats["restarts"] += 1
             rng = random.Random(f"{self.seed}:{self.stats['restarts']}")

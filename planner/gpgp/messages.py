@@ -112,7 +112,7 @@ class Move:
 
 @dataclass(frozen=True)
 class Proposal:
-    kind: str                                   # "reassign" | "swap" | "pair" | "market"
+    kind: str                                   # "reassign" | "swap" | "pair" | "market" | "plan"
     moves: tuple[Move, ...]
     gain: float
     order: tuple[str, ...] = ()                 # zone model: a new priority order (brick ids)

@@ -35,8 +35,15 @@ class GpgpParams:
     zone_market_passes: int = 0         # single-brick sweeps after the zone model's S
     trade_zone_sample: int = 200        # most candidate moves an agent times per trade round
     trade_zone_rounds: int = 20         # ... fewer, so that the work budget lasts this many
-    trade_zone_max_work: int = 250_000  # trade_max_work under the zone model
+    trade_zone_max_work: int = 200_000  # trade_max_work under the zone model
     trade_zone_stall: int = 4           # fresh samples after a round without a gain
+    # zone model, trade round 0: drawn list schedules (planner/gpgp/construct.py)
+    zone_draw_work: int = 300_000       # options timed building them, all agents together (0: off)
+    zone_draw_samples: int = 256        # most schedules built, all agents together
+    zone_draw_tail: float = 0.15        # tail weight drawn from [0, this] (s of key per s of tail)
+    zone_draw_key_noise: float = 0.07   # key noise: [0, this] × the mean least brick duration
+    zone_draw_bid_noise: float = 0.05   # bid noise: [0, this] × the mean best brick quality
+    zone_draw_starts: int = 2           # further descents from round-0 plans not taken, best first
 
     @classmethod
     def from_options(cls, params: dict[str, Any] | None) -> "GpgpParams":
