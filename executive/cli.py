@@ -55,7 +55,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     from sitl_mock.cli import add_realism_args
     add_realism_args(d)
     d.add_argument("--model", default=None, choices=("chain", "zones"),
-                   help="planning model: chain (default) or zones (see mortar plan --help)")
+                   help="planning model: zones (default for the mortar variant) or chain "
+                        "(the paper's; see mortar plan --help)")
     d.add_argument("--faults", default=None, metavar="FILE",
                    help="fault settings for the mock (the same YAML as `mortar sitl --faults`)")
     d.add_argument("--no-replan", action="store_true",
@@ -169,8 +170,9 @@ def cmd_run(args: argparse.Namespace) -> int:
     clock = VehicleClock() if args.vehicle_clock else WallClock()
     replanner = None
     if mission is not None and not args.no_replan:
-        from executive.replan import Replanner
-        replanner = Replanner(mission, plan.solver.get("name", "gpgp"), out_dir=Path(args.output))
+        from executive.replan import Replanner, options_of
+        replanner = Replanner(mission, plan.solver.get("name", "gpgp"), options_of(plan),
+                              out_dir=Path(args.output))
     view = _open_view(args, plan, mission)
     try:
         result = fly_plan(plan, configs, clock, Path(args.output),

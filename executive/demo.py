@@ -67,8 +67,8 @@ def fly_in_mock(mission, plan, out_dir: Path | None, speedup: float = 5.0,
             return sim.world_report().to_dict()
         replanner = None
         if replan:
-            from executive.replan import Replanner
-            replanner = Replanner(mission, replan, out_dir=out_dir)
+            from executive.replan import Replanner, options_of
+            replanner = Replanner(mission, replan, options_of(plan), out_dir=out_dir)
         return fly_plan(plan, configs, sim.clock, out_dir, fence_of(mission), heights_of(mission),
                         say, progress, report, loss_floor_wall_s=LOSS_FLOOR_WALL_S, view=view,
                         replanner=replanner, recovery=mission.recovery if replan else None,

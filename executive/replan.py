@@ -155,6 +155,14 @@ def hand_over(runner, plan: Plan, state: MissionState) -> None:
     runner.new_plan(plan.agents.get(runner.id, {}).get("actions", []))
 
 
+def options_of(plan):
+    """SolveOptions that re-plan under the plan's own model (a plan without one is the
+    chain's, as the checker reads it)."""
+    from planner.solvers import SolveOptions
+
+    return SolveOptions(model=plan.solver.get("model", "chain"))
+
+
 class Replanner:
     """Plans the rest of the mission from a state with one solver, on a worker thread."""
 

@@ -46,9 +46,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--variant", default="mortar", choices=("mortar", "paper"),
                    help="mortar: our improvements (default); paper: as published")
     p.add_argument("--model", default=None, choices=("chain", "zones"),
-                   help="chain: every pickup waits for the previous one (the paper's model, "
-                        "default); zones: piles and wall sections one robot at a time, the "
-                        "rest in parallel (docs/mission-format.md, conflict zones)")
+                   help="zones: piles and wall sections one robot at a time, the rest in "
+                        "parallel (docs/mission-format.md, conflict zones; the default of the "
+                        "mortar variant); chain: every pickup waits for the previous one (the "
+                        "paper's model, the default of --variant paper)")
     p.add_argument("--criteria", metavar="A,B,G", help="alpha,beta,gamma (sum 1)")
     p.add_argument("--delta", type=float, help="delta in [0.5, 1)")
     p.add_argument("--seed", type=int, default=0)

@@ -131,10 +131,12 @@ def test_carried_brick_keeps_its_carrier_and_goes_first(m1):
 
 def test_checker_rejects_a_fresh_plan_against_a_state(m1):
     fresh, _ = plan_mission(m1, "gpgp", SolveOptions())
-    st = state(m1, t=30.0, placed=("B1.1",), out=("uav2",), taken={"green": (0,)})
+    mine = next(a for a in fresh.agents["uav1"]["actions"] if not a.partners)  # uav1 stays in
+    st = state(m1, t=30.0, placed=(mine.brick,), out=("uav2",),
+               taken={mine.colour: (0,)})
     problems = check_plan(m1, fresh, st)
     text = "\n".join(problems)
-    assert "B1.1: already placed" in text
+    assert f"{mine.brick}: already placed" in text
     assert "agent uav2 is out" in text
     assert "out of reach" in text                         # B1.3 needs two UAVs
     assert "before uav1 is ready" in text

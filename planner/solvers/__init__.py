@@ -53,17 +53,17 @@ def engine(name: str):
 
 
 def model_of(variant: str, model: str | None = None) -> str:
-    """The domain model to plan with: `model` if given, else the chain for both variants.
-
-    The zone model (piles and wall sections one robot at a time, no global chain) is
-    planned by every solver and flown with airspace leases, but the executed makespan of
-    zone plans in the realistic mock is still 1.3x the plan (the plan does not model the
-    waits the separation guarantee adds), so it is opt-in (`--model zones`) until it is."""
+    """The domain model to plan with: `model` if given, else the variant's: the zone model
+    for mortar (piles and wall sections one robot at a time, the rest in parallel, flown
+    with airspace leases), the paper's chain (every pickup waits for the previous one) for
+    the paper variant."""
     if model is not None:
         if model not in ("chain", "zones"):
             raise SolverError(f"unknown model '{model}' (expected chain or zones)")
         return model
-    return "chain"
+    if variant not in ("mortar", "paper"):
+        raise SolverError(f"unknown variant '{variant}' (expected mortar or paper)")
+    return "zones" if variant == "mortar" else "chain"
 
 
 def _supported(module, name: str, problem: Problem) -> None:
