@@ -67,6 +67,11 @@ class Leasing:
             self.log("lease_violation", f"at ({p[0]:.2f}, {p[1]:.2f}, {p[2]:.2f}) outside "
                      + "; ".join(x.what for x in held))
 
+    def hold_now(self) -> None:
+        """A request left pending by the action given up would block others' turns."""
+        super().hold_now()
+        self.air.withdraw(self.id)
+
     def keep(self, *leases: Lease) -> None:
         self.air.keep_only(self.id, list(leases))
 

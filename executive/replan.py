@@ -387,6 +387,7 @@ class Recoverer:
         whose partner stopped are abandoned at once."""
         runners = [x for x in self.ex.runners if not x.out]
         stopped = {x.id for x in self.ex.runners if x.out or x.hovering}
+        air = self.ex.ctx.board.airspace
         changed = True
         while changed:
             changed = False
@@ -394,7 +395,10 @@ class Recoverer:
                 if x.hovering or x.id in stopped and x.current is None:
                     continue
                 partners = set(x.current.partners) if x.current else set()
-                if x.current is None or partners & stopped:
+                # a runner waiting (for its supports' PDs, for airspace) may wait for ever
+                # on someone who stopped: it gives its action up at once
+                waiting = x.waiting_supports or (air is not None and x.id in air.pending)
+                if x.current is None or partners & stopped or waiting:
                     x.hold_now()
                     stopped.add(x.id)
                     changed = True

@@ -84,6 +84,7 @@ class Runner:
         self.expect_mode: str | None = None      # the mode we fly in (OFFBOARD / GUIDED)
         self._mode_seen = False
         self._armed_seen = False
+        self.waiting_supports = False            # in a GW, waiting for its supports' PDs
         # re-planning (executive/replan.py): out of the team, hovering until a new plan,
         # hover once the current action is done; prepare() runs once per execution
         self.out = False
@@ -223,6 +224,7 @@ class Runner:
             self.log("aborted", "for a re-plan")
         self.current = self.pending = None
         self.deadline = None
+        self.waiting_supports = False
         self._program = self.hover()
 
     def hover(self) -> Iterator:
@@ -340,8 +342,10 @@ class Runner:
         self.log("wait", "for the supports " + ", ".join(board.waiting_for(supports)))
         since, deadline = self.now, self.deadline
         self.deadline = None                   # a dependency, not this action overrunning
+        self.waiting_supports = True           # a re-plan's drain holds it at once
         while not board.ready(supports):       # (a support that fails is re-planned)
             yield from self.idle()
+        self.waiting_supports = False
         if deadline is not None:
             self.deadline = deadline + self.now - since
 

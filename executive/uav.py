@@ -505,7 +505,8 @@ class UavRunner(Leasing, Runner):
         for attempt in range(retries + 1):
             started = self.now
             if keep and self.link.tel.gripper not in (None, GRIPPER_HOLDING):
-                keep = False                       # its end slipped meanwhile: grab again here
+                keep = False                       # its end slipped meanwhile: grab again here,
+                solo = True                        # on its own clock, as the partner retries
             if not keep:
                 yield from self.descend(low, "descend" if attempt == 0
                                         else f"descend{attempt}", sync=not solo)

@@ -166,6 +166,8 @@ def build_structure(mission: Mission, model: str = "chain") -> Structure:
     for b in bricks:
         for s in b.supports:
             enable("support", (s, "PD"), (b.id, "PD"))
+        for s in b.shadows:                  # laid first, it would close the slot below
+            enable("shadow", (s, "PD"), (b.id, "PD"))
     for prev, nxt in zip(bricks, bricks[1:]):
         if zones is None:
             enable("offset", (prev.id, "PU"), (nxt.id, "GP"))

@@ -31,6 +31,7 @@ class Brick:
     length: float
     height: float
     supports: tuple[str, ...]   # ids of the bricks it rests on
+    shadows: tuple[str, ...] = ()   # lower bricks whose slots it would close (see wall_bricks)
 
     @property
     def path(self) -> str:
@@ -59,12 +60,20 @@ def brick_id(layer: int, index: int) -> str:
 
 
 def wall_bricks(mission: Mission) -> tuple[Brick, ...]:
-    """All bricks of the wall in wall order, with slots and supports."""
+    """All bricks of the wall in wall order, with slots, supports and shadows.
+
+    A brick *shadows* a lower brick it does not rest on when their spans along the wall
+    come within SLOT_TOL_M of each other: laid first, with a placement error of a
+    centimetre or two, it would overhang the empty slot, and the lower brick, lowered in
+    from above, would come to rest on its edge (the mock's world judges it so).  The
+    lower brick must be placed first, like a support."""
     wall = mission.wall
     heading = math.radians(wall.heading_deg)
     ux, uy = math.cos(heading), math.sin(heading)
     out: list[Brick] = []
     below: list[Brick] = []
+    lower: list[Brick] = []               # every brick of the layers below
+    under: dict[str, set[str]] = {}       # every brick a brick rests on, however far down
     for layer, colours in enumerate(wall.layers):
         row: list[Brick] = []
         along = 0.0
@@ -74,13 +83,18 @@ def wall_bricks(mission: Mission) -> tuple[Brick, ...]:
             mid = (start + end) / 2
             supports = tuple(b.id for b in below
                              if min(end, b.along[1]) - max(start, b.along[0]) > SUPPORT_OVERLAP)
+            beneath = set(supports).union(*(under[x] for x in supports))
+            shadows = tuple(b.id for b in lower if b.id not in beneath
+                            and min(end, b.along[1]) - max(start, b.along[0]) > -SLOT_TOL_M)
+            under[brick_id(layer, index)] = beneath
             z = layer * bt.height + bt.height / 2
             row.append(Brick(brick_id(layer, index), colour, layer, index, len(out) + len(row),
                              (start, end),
                              (wall.origin[0] + mid * ux, wall.origin[1] + mid * uy, z),
-                             wall.heading_deg, bt.length, bt.height, supports))
+                             wall.heading_deg, bt.length, bt.height, supports, shadows))
             along = end + wall.gap
         out.extend(row)
+        lower.extend(row)
         below = row
     return tuple(out)
 

@@ -129,3 +129,24 @@ def test_pile_row(hand):
     assert pile_positions(hand, "red", 1) == [pytest.approx((0.15, 10.0, 0.1))]
     two = pile_positions(hand, "red", 2)          # across the brick axis, 0.3 m pitch
     assert two[0] == pytest.approx((0.15, 9.85, 0.1)) and two[1] == pytest.approx((0.15, 10.15, 0.1))
+
+
+def test_a_brick_waits_for_the_lower_slots_it_would_close():
+    # B2.4 (layer 2, along 2.25-2.85) ends where B1.4's slot (2.85-3.15) begins: laid first
+    # with a centimetre of error it overhangs the slot and B1.4 comes to rest on its edge
+    # (seen in the mock under a zone plan). Bricks a brick rests on, however far down, are
+    # not listed again.
+    from mortar.paths import DEFAULT_MISSION
+    from planner.solvers import SolveOptions, plan_mission
+
+    mission = load_mission(DEFAULT_MISSION)
+    bricks = {b.id: b for b in wall_bricks(mission)}
+    assert bricks["B2.4"].shadows == ("B1.4",) and "B1.4" not in bricks["B2.4"].supports
+    assert bricks["B3.1"].shadows == () and bricks["B2.1"].shadows == ()
+    structure = build_structure(mission, "zones")
+    assert any(r.label.startswith("shadow:") for r in structure.relations)
+    for model in ("zones", "chain"):
+        plan, _ = plan_mission(mission, "gpgp", SolveOptions(model=model))
+        pd = {a.brick: a for a in plan.actions() if a.action == "PD"}
+        assert pd["B1.4"].end_s <= pd["B2.4"].start_s + 1e-6
+        assert pd["B1.4"].id in pd["B2.4"].after

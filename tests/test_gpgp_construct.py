@@ -71,7 +71,9 @@ def test_best_drawn_is_deterministic_and_bounded():
     one = construct.ListScheduler(ev).build(construct.Draw(0, 0, 0), random.Random(0)).steps
     assert 50_000 <= a.steps < 50_000 + 3 * one         # stops once the work is spent
     few = construct.best_drawn(ev, random.Random("x"), 10 ** 9, 3, 0.15, 0.07, 0.05)
-    assert few.steps < 4 * one                           # ... or after `samples` schedules
+    # ... or after `samples` schedules (a drawn one may time a few times what the greedy one
+    # does; a hundred would be far beyond this)
+    assert few.steps < 10 * one
     assert construct.best_drawn(ev, random.Random("x"), 0, 10, 0.15, 0.07, 0.05) is None
 
 

@@ -64,21 +64,23 @@ def digest(name: str, model: str, variant: str = "mortar", seed: int = 0,
 # vehicle limits of the lease executive; first pinned at 2cb29a2): (mission, model, variant,
 # seed, criteria[, state]) -> (plan, message log).  The zone model's mortar cases re-pinned
 # when trade round 0 became the drawn list schedules (planner/gpgp/construct.py: new plans
-# by design); the chain and paper-variant cases are the old pins, unchanged.
+# by design); the chain and paper-variant cases are the old pins, unchanged.  Every case
+# re-pinned when a brick came to wait for the lower bricks it shadows (planner/wall.py: a
+# new enables relation, so new messages and, under zones, new plans).
 PINNED = {
-    ('paper_mission1', 'zones', 'mortar', 0, ()): ('0335529b4eae396e', 'ed346992255100d2'),
-    ('paper_mission1', 'zones', 'mortar', 3, (0, 1, 0)): ('981ebab78609900d', 'ea778872fb651384'),
-    ('paper_mission2', 'zones', 'mortar', 0, ()): ('e2ebf2b586d309e1', 'aa5445f2e9734c61'),
-    ('paper_mission2', 'zones', 'paper', 0, ()): ('b843bced81132af4', '48d5880b5568bbe5'),
-    ('paper_mission2', 'chain', 'mortar', 0, ()): ('0a2790240b17d0a6', '2760a399d13d94d0'),
-    ('mbzirc2020', 'zones', 'mortar', 0, ()): ('7045b7be597db182', '5aaa3fa8e8eedec9'),
-    ('mbzirc2020', 'chain', 'mortar', 0, ()): ('f7acfaf75b5e5255', '311503cb5a9bd2b3'),
-    ('scale60x6s4', 'zones', 'mortar', 0, ()): ('c04cccfd980f4393', 'dc97d9436350e2c4'),
-    ('scale30x10s2', 'zones', 'mortar', 1, (0.35, 0.15, 0.5)): ('e9ff9b6869139447', 'd9c5df4bfbf57f91'),
+    ('paper_mission1', 'zones', 'mortar', 0, ()): ('aafb26de822362c9', '047f2fd6fe4d2498'),
+    ('paper_mission1', 'zones', 'mortar', 3, (0, 1, 0)): ('bdc6acf03af863e0', '708d9f35dcde0c45'),
+    ('paper_mission2', 'zones', 'mortar', 0, ()): ('ed77b948221d1a2d', '17dea625a546cc73'),
+    ('paper_mission2', 'zones', 'paper', 0, ()): ('fc45fb8eec9fc82e', 'dfd2bfae1e91292f'),
+    ('paper_mission2', 'chain', 'mortar', 0, ()): ('0eb6e587eaca2c76', 'a9cec0e2cc70b2d0'),
+    ('mbzirc2020', 'zones', 'mortar', 0, ()): ('c76619cb0adb7887', '1128c5178cc1f9da'),
+    ('mbzirc2020', 'chain', 'mortar', 0, ()): ('2804afe68853a1e1', '818ec3cb8818089e'),
+    ('scale60x6s4', 'zones', 'mortar', 0, ()): ('a9c07fc486663fde', '8b9dd7289782d8a5'),
+    ('scale30x10s2', 'zones', 'mortar', 1, (0.35, 0.15, 0.5)): ('cfaa37ef2ee20988', '9df746a33fa77ee7'),
     # re-planning from a live state
-    ('paper_mission2', 'zones', 'mortar', 0, (), 'ready'): ('5ecb5457b133b93b', '25d038445a72e27c'),
-    ('paper_mission2', 'zones', 'mortar', 0, (), 'dead'): ('f4f0daf6635d7bbd', 'b354952e93f8d8fe'),
-    ('paper_mission2', 'chain', 'mortar', 0, (), 'dead'): ('dc0a3a20e05aa288', 'f496a18cf0959d75'),
+    ('paper_mission2', 'zones', 'mortar', 0, (), 'ready'): ('476e96b67e787788', '54c65f4eccda4d54'),
+    ('paper_mission2', 'zones', 'mortar', 0, (), 'dead'): ('617107e72212fdad', '0f392895483f63f4'),
+    ('paper_mission2', 'chain', 'mortar', 0, (), 'dead'): ('f536954efa4446b9', 'f3481213dc3e8b13'),
 }
 
 

@@ -149,8 +149,11 @@ def test_a_missed_grasp_is_retried_and_the_wall_is_built(mission, plan, tmp_path
     result = fly_in_mock(mission, plan, tmp_path, SPEEDUP, flavour, progress=False, say=quiet,
                          faults=Faults(grab_misses={"uav1": 2}), replan="gpgp")
     retries = events(result, "retry")
-    assert [e["agent"] for e in retries] == ["uav1", "uav1"]
-    assert "grasp 2/3" in retries[0]["detail"] and "grasp 3/3" in retries[1]["detail"]
+    own = [e for e in retries if e["agent"] == "uav1"]
+    assert len(own) == 2, retries
+    assert "grasp 2/3" in own[0]["detail"] and "grasp 3/3" in own[1]["detail"]
+    # a joint partner (if uav1's first brick is the orange) holds its end meanwhile
+    assert all("holding my end" in e["detail"] for e in retries if e["agent"] != "uav1")
     assert result.outcome.replans == []                 # retries sufficed: no re-plan
     complete, right = wall_verdict(result.summary)
     assert complete and right and result.ok
