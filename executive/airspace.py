@@ -151,11 +151,48 @@ class Airspace:
     version: int = 0           # changes whenever a lease or a request does (for caching)
     turns: ZoneTurns = field(default_factory=ZoneTurns)    # the plan's order of zone use
     out: set[str] = field(default_factory=set)   # holders out of the team (where they stay)
+    # ex-partners a re-plan split while they were still side by side: exempt from each
+    # other until their leases are apart (they leave in their own columns and layers)
+    parting: set[frozenset] = field(default_factory=set)
 
     def conflicts(self, a: Lease, b: Lease) -> bool:
         if a.holder == b.holder or (a.group is not None and a.group == b.group):
             return False
+        if self.parting and frozenset((a.holder, b.holder)) in self.parting:
+            return False
         return a.closer_than(b, self.min_separation_m - 1e-9)
+
+    def part(self, pairs: dict[str, str]) -> list[frozenset]:
+        """A new plan: holders whose held leases share a joint group (`pairs`: holder ->
+        the group it will carry next, or "" for none) and will not carry that brick together
+        now are parting.  Returns the pairs that are (still too close to each other)."""
+        out = []
+        groups: dict[str, set[str]] = {}
+        for h, ls in self.held.items():
+            for lease in ls:
+                if lease.group is not None:
+                    groups.setdefault(lease.group, set()).add(h)
+        for g, holders in groups.items():
+            hs = sorted(holders)
+            for i, a in enumerate(hs):
+                for b in hs[i + 1:]:
+                    if pairs.get(a) == pairs.get(b) == g:
+                        continue              # still partners on that brick
+                    pair = frozenset((a, b))
+                    self.parting.add(pair)
+                    out.append(pair)
+        if out:
+            self.version += 1
+        self._parted()
+        return [p for p in out if p in self.parting]
+
+    def _parted(self) -> None:
+        """Parting pairs whose leases are apart again lose their exemption."""
+        for pair in list(self.parting):
+            a, b = sorted(pair)
+            if not any(x.closer_than(y, self.min_separation_m - 1e-9)
+                       for x in self.held.get(a, []) for y in self.held.get(b, [])):
+                self.parting.discard(pair)
 
     # -- holding ---------------------------------------------------------------------------
     def hold_initial(self, lease: Lease) -> list[str]:
@@ -175,6 +212,8 @@ class Airspace:
         holds or lie inside it: shrinking never creates a conflict)."""
         self.held[holder] = list(keep)
         self.version += 1
+        if self.parting:
+            self._parted()
 
     # -- requesting ------------------------------------------------------------------------
     def request(self, holder: str, leases: tuple[Lease, ...], priority: float | None,

@@ -65,7 +65,8 @@ def team_plan(mission, problem, outcome, solver: dict, state=None) -> Plan:
     priority = outcome.info.get("priority_order")
     schedule, _choice, objective = schedule_from_finals(problem, outcome.finals, priority)
     return build_plan(mission, problem, schedule,
-                      {**solver, "transport": "zenoh", "objective": objective},
+                      {**solver, "model": problem.model, "transport": "zenoh",
+                       "objective": objective},
                       outcome.planning_s, state)
 
 

@@ -155,6 +155,23 @@ def hand_over(runner, plan: Plan, state: MissionState) -> None:
     runner.new_plan(plan.agents.get(runner.id, {}).get("actions", []))
 
 
+def part_pairs(ex, plan: Plan, t: float, log) -> None:
+    """Ex-partners the new plan splits while they still hover side by side (a joint
+    brick lost, or given to others) may leave each other (executive/airspace.py part)."""
+    air = getattr(ex.ctx.board, "airspace", None)
+    if air is None:
+        return
+    nxt = {}
+    for x in ex.runners:
+        acts = plan.agents.get(x.id, {}).get("actions", [])
+        first = next((a for a in acts if a.id not in ex.ctx.board.finished), None)
+        nxt[x.id] = first.brick if first is not None and first.partners else ""
+    for pair in air.part(nxt):
+        a, b = sorted(pair)
+        log(t, a, "", "parting", f"{a} and {b} leave each other after the re-plan: "
+            "not separated until their leases are apart")
+
+
 def options_of(plan):
     """SolveOptions that re-plan under the plan's own model (a plan without one is the
     chain's, as the checker reads it)."""
@@ -493,6 +510,7 @@ class Recoverer:
         for x in ex.runners:
             if not x.out:
                 hand_over(x, plan, self.state)
+        part_pairs(ex, plan, t, self._log)
         self.reasons = []
         self.phase = "run"
 

@@ -211,8 +211,14 @@ class UavRunner(Leasing, Runner):
         return self.position() or tuple(self.cfg.home)
 
     def band(self, lo: float, hi: float | None = None) -> tuple[float, float]:
+        """Heights lo..hi, widened by the vertical tolerance.  A vehicle already within the
+        tolerance of hi (a hover a few cm off its layer) is in hi's band: its column does not
+        reach lower, so a neighbour one layer down does not block it."""
         tol = self.air.tol_z_m
-        return (min(lo, hi if hi is not None else lo) - tol, max(lo, hi if hi is not None else lo) + tol)
+        if hi is None or abs(hi - lo) <= tol:
+            lo = hi if hi is not None else lo
+            return (lo - tol, lo + tol)
+        return (min(lo, hi) - tol, max(lo, hi) + tol)
 
     def hold_lease(self) -> Lease:
         p = self.here()

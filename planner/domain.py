@@ -73,6 +73,25 @@ def hold_offsets(mission: Mission, brick: Brick, agent_id: str) -> tuple[float, 
                                        min(edge, d[2]), min(edge, d[2]), edge))
 
 
+TAKEOFF_EXTRA_S = 2.0     # arming, and the take-off's acceleration and levelling off
+# Zone model: a joint pair's PU and PD take this much longer than one carrier's: the
+# partners meet before the descent, the grab or release and the climb, each waiting for the
+# slower.  In the mock's flights of paper_mission1 (2026-12-16) a joint PU or PD took 13.5-14
+# s where a solo one took 8.5-11 s against the plan's 10 s; 2 s is the part not already
+# covered by the solo actions' slack
+JOINT_SYNC_S = 2.0
+
+
+def takeoff_s(mission: Mission, agent_id: str) -> float:
+    """Zone model: when a UAV can start its first GP — armed, and climbed from the ground
+    to its cruise altitude (cruise_altitude / vz_max + TAKEOFF_EXTRA_S); 0 for the UGV.
+    The paper's chain has every agent ready at 0."""
+    a = mission.agent(agent_id)
+    if a.type != "uav":
+        return 0.0
+    return round(a.cruise_altitude / a.vz_max + TAKEOFF_EXTRA_S, 3)
+
+
 def action_durations(mission: Mission, brick: Brick, agent_id: str) -> tuple[float, ...]:
     a = mission.agent(agent_id)
     t = mission.timing
@@ -102,6 +121,8 @@ def _alternative(mission: Mission, brick: Brick, agent_id: str, parent: str, end
     quality = bt.points[a.type] / (len(ACTIONS) * share)
     labels = []
     for action, d in zip(ACTIONS, action_durations(mission, brick, agent_id)):
+        if zones is not None and end is not None and action in ("PU", "PD"):
+            d = round(d + JOINT_SYNC_S, 3)
         m = method_label(action, brick.id, agent_id, end)
         methods[m] = Method(m, agent_id, label,
                             Outcome(point(quality), point(d), point(d * a.cost_per_s * bt.cost_factor)))

@@ -243,6 +243,9 @@ def derive_problem(mission: Mission, structure: Structure | None = None,
     for a in mission.agents:
         res = structure.resources.get(domain.slot_resource(a.id))
         capacity[a.id] = int(round(res.state - res.depleted_at)) if res else len(bricks)
+    # under zones (mortar's model) a UAV's first GP waits for its take-off
+    ready = {a.id: t for a in mission.agents if zones and (t := domain.takeoff_s(mission, a.id))}
     return Problem(mission.name, mission.sha256,
                    tuple(AgentInfo(a.id, a.type) for a in mission.agents), tuple(bricks),
-                   tuple(precedences), capacity, mission.criteria, tuple(sorted(zones)))
+                   tuple(precedences), capacity, mission.criteria, tuple(sorted(zones)),
+                   ready)

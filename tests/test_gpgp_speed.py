@@ -66,20 +66,21 @@ def digest(name: str, model: str, variant: str = "mortar", seed: int = 0,
 # when trade round 0 became the drawn list schedules (planner/gpgp/construct.py: new plans
 # by design); the chain and paper-variant cases are the old pins, unchanged.  Every case
 # re-pinned when a brick came to wait for the lower bricks it shadows (planner/wall.py: a
-# new enables relation, so new messages and, under zones, new plans).
+# new enables relation, so new messages and, under zones, new plans), and the zone cases
+# again when the zone model got the UAVs' take-off and the joint pairs' rendezvous time.
 PINNED = {
-    ('paper_mission1', 'zones', 'mortar', 0, ()): ('aafb26de822362c9', '047f2fd6fe4d2498'),
-    ('paper_mission1', 'zones', 'mortar', 3, (0, 1, 0)): ('bdc6acf03af863e0', '708d9f35dcde0c45'),
-    ('paper_mission2', 'zones', 'mortar', 0, ()): ('ed77b948221d1a2d', '17dea625a546cc73'),
-    ('paper_mission2', 'zones', 'paper', 0, ()): ('fc45fb8eec9fc82e', 'dfd2bfae1e91292f'),
+    ('paper_mission1', 'zones', 'mortar', 0, ()): ('dd0f5820bb0f43f6', 'f3932856ce884cae'),
+    ('paper_mission1', 'zones', 'mortar', 3, (0, 1, 0)): ('deb991abc56f7cb1', 'a001e354383186f0'),
+    ('paper_mission2', 'zones', 'mortar', 0, ()): ('7ee2042e86c0e6e2', 'f3e561e1788c2d50'),
+    ('paper_mission2', 'zones', 'paper', 0, ()): ('4af77b17170c0da4', '89debd42ddebd3fa'),
     ('paper_mission2', 'chain', 'mortar', 0, ()): ('0eb6e587eaca2c76', 'a9cec0e2cc70b2d0'),
-    ('mbzirc2020', 'zones', 'mortar', 0, ()): ('c76619cb0adb7887', '1128c5178cc1f9da'),
+    ('mbzirc2020', 'zones', 'mortar', 0, ()): ('310130fbb3011ca3', '79202df35b7cb88e'),
     ('mbzirc2020', 'chain', 'mortar', 0, ()): ('2804afe68853a1e1', '818ec3cb8818089e'),
-    ('scale60x6s4', 'zones', 'mortar', 0, ()): ('a9c07fc486663fde', '8b9dd7289782d8a5'),
-    ('scale30x10s2', 'zones', 'mortar', 1, (0.35, 0.15, 0.5)): ('cfaa37ef2ee20988', '9df746a33fa77ee7'),
+    ('scale60x6s4', 'zones', 'mortar', 0, ()): ('6e44bd53b069081d', '9f4f4ada65ddd8f1'),
+    ('scale30x10s2', 'zones', 'mortar', 1, (0.35, 0.15, 0.5)): ('7b9407ae10f66ddd', 'f6ce28b2c2c0acd4'),
     # re-planning from a live state
-    ('paper_mission2', 'zones', 'mortar', 0, (), 'ready'): ('476e96b67e787788', '54c65f4eccda4d54'),
-    ('paper_mission2', 'zones', 'mortar', 0, (), 'dead'): ('617107e72212fdad', '0f392895483f63f4'),
+    ('paper_mission2', 'zones', 'mortar', 0, (), 'ready'): ('b61cc139a1197600', '29918c7bb7d957e4'),
+    ('paper_mission2', 'zones', 'mortar', 0, (), 'dead'): ('6234a31d841fa49a', '53ac8473bea09059'),
     ('paper_mission2', 'chain', 'mortar', 0, (), 'dead'): ('f536954efa4446b9', 'f3481213dc3e8b13'),
 }
 

@@ -159,7 +159,7 @@ def mission1():
 
 def test_lost_and_late_messages_cost_retries_not_the_plan(mission1):
     problem = derive_problem(mission1)
-    reference, _ = plan_mission(mission1, "gpgp", SolveOptions())
+    reference, _ = plan_mission(mission1, "gpgp", SolveOptions(model=problem.model))
     team = Team("t-loss", [a.id for a in problem.agents])
     try:
         seen = {}
