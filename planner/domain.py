@@ -77,9 +77,8 @@ TAKEOFF_EXTRA_S = 2.0     # arming, and the take-off's acceleration and levellin
 # Zone model: a joint pair's PU and PD take this much longer than one carrier's: the
 # partners meet before the descent, the grab or release and the climb, each waiting for the
 # slower.  In the mock's flights of paper_mission1 (2026-12-16) a joint PU or PD took 13.5-14
-# s where a solo one took 8.5-11 s against the plan's 10 s; 2 s is the part not already
-# covered by the solo actions' slack
-JOINT_SYNC_S = 2.0
+# s against the plan's 10 s (a solo one 8.5-11 s)
+JOINT_SYNC_S = 3.5
 
 
 def takeoff_s(mission: Mission, agent_id: str) -> float:

@@ -69,18 +69,18 @@ def digest(name: str, model: str, variant: str = "mortar", seed: int = 0,
 # new enables relation, so new messages and, under zones, new plans), and the zone cases
 # again when the zone model got the UAVs' take-off and the joint pairs' rendezvous time.
 PINNED = {
-    ('paper_mission1', 'zones', 'mortar', 0, ()): ('dd0f5820bb0f43f6', 'f3932856ce884cae'),
-    ('paper_mission1', 'zones', 'mortar', 3, (0, 1, 0)): ('deb991abc56f7cb1', 'a001e354383186f0'),
-    ('paper_mission2', 'zones', 'mortar', 0, ()): ('7ee2042e86c0e6e2', 'f3e561e1788c2d50'),
-    ('paper_mission2', 'zones', 'paper', 0, ()): ('4af77b17170c0da4', '89debd42ddebd3fa'),
+    ('paper_mission1', 'zones', 'mortar', 0, ()): ('1bb7e6d891f15370', 'dae615f965188b36'),
+    ('paper_mission1', 'zones', 'mortar', 3, (0, 1, 0)): ('c6b9fc355845f395', '3621eb33a5087ee2'),
+    ('paper_mission2', 'zones', 'mortar', 0, ()): ('bcef2ad98fc2d41e', 'e94edcbfca4fd789'),
+    ('paper_mission2', 'zones', 'paper', 0, ()): ('7c929ad3ec1093a3', 'd1ae8edf37c5ac01'),
     ('paper_mission2', 'chain', 'mortar', 0, ()): ('0eb6e587eaca2c76', 'a9cec0e2cc70b2d0'),
-    ('mbzirc2020', 'zones', 'mortar', 0, ()): ('310130fbb3011ca3', '79202df35b7cb88e'),
+    ('mbzirc2020', 'zones', 'mortar', 0, ()): ('3684d8297ce92121', 'd066f2ff6a380107'),
     ('mbzirc2020', 'chain', 'mortar', 0, ()): ('2804afe68853a1e1', '818ec3cb8818089e'),
-    ('scale60x6s4', 'zones', 'mortar', 0, ()): ('6e44bd53b069081d', '9f4f4ada65ddd8f1'),
-    ('scale30x10s2', 'zones', 'mortar', 1, (0.35, 0.15, 0.5)): ('7b9407ae10f66ddd', 'f6ce28b2c2c0acd4'),
+    ('scale60x6s4', 'zones', 'mortar', 0, ()): ('d467c4dd85700a42', 'acc20ea5daf18926'),
+    ('scale30x10s2', 'zones', 'mortar', 1, (0.35, 0.15, 0.5)): ('09253fb7a22ae541', '7913e4d670c96620'),
     # re-planning from a live state
-    ('paper_mission2', 'zones', 'mortar', 0, (), 'ready'): ('b61cc139a1197600', '29918c7bb7d957e4'),
-    ('paper_mission2', 'zones', 'mortar', 0, (), 'dead'): ('6234a31d841fa49a', '53ac8473bea09059'),
+    ('paper_mission2', 'zones', 'mortar', 0, (), 'ready'): ('01d410186982367a', 'bf288bbd93252e1d'),
+    ('paper_mission2', 'zones', 'mortar', 0, (), 'dead'): ('bd5b6b6e3b4f92af', '69b8e2d3081af0e8'),
     ('paper_mission2', 'chain', 'mortar', 0, (), 'dead'): ('f536954efa4446b9', 'f3481213dc3e8b13'),
 }
 

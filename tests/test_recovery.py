@@ -30,8 +30,17 @@ def mission():
 
 @pytest.fixture(scope="module")
 def plan(mission):
+    """The default plan: the zone model."""
     from planner.solvers import plan_mission
     return plan_mission(mission, "gpgp")[0]
+
+
+@pytest.fixture(scope="module")
+def chain(mission):
+    """The chain model's plan: the scenarios below whose fault times and colours were chosen
+    against it (which brick uav1 carries at 8 s, what uav2 does at 30 or 85 s) fly it; the
+    recovery they test does not depend on the model."""
+    return plan_of(mission, "chain")
 
 
 def with_spares(mission, **spares):
@@ -39,9 +48,9 @@ def with_spares(mission, **spares):
     return replace(mission, piles=piles)
 
 
-def plan_of(mission):
-    from planner.solvers import plan_mission
-    return plan_mission(mission, "gpgp")[0]
+def plan_of(mission, model=None):
+    from planner.solvers import SolveOptions, plan_mission
+    return plan_mission(mission, "gpgp", SolveOptions(model=model))[0]
 
 
 def events(result, kind):
@@ -194,9 +203,10 @@ def test_without_retries_a_missed_grasp_is_re_planned_around(mission, plan, tmp_
     no_vehicle_airborne(result)
 
 
-def test_a_brick_lost_in_transit_is_replaced_from_a_spare(mission, plan, tmp_path):
+def test_a_brick_lost_in_transit_is_replaced_from_a_spare(mission, tmp_path):
     m = with_spares(mission, green=1, red=1)
-    result = fly_in_mock(m, plan_of(m), tmp_path, SPEEDUP, "px4", progress=False, say=quiet,
+    result = fly_in_mock(m, plan_of(m, "chain"), tmp_path, SPEEDUP, "px4", progress=False,
+                         say=quiet,
                          faults=Faults(drop_at={"uav1": 8.0}), replan="gpgp")
     out = result.outcome
     assert out.replans and "brick_lost" in out.replans[0].reason
@@ -211,21 +221,21 @@ def test_a_brick_lost_in_transit_is_replaced_from_a_spare(mission, plan, tmp_pat
     no_vehicle_airborne(result)
 
 
-def test_a_brick_lost_without_a_spare_leaves_a_slot_and_what_rests_on_it(mission, plan,
+def test_a_brick_lost_without_a_spare_leaves_a_slot_and_what_rests_on_it(mission, chain,
                                                                          tmp_path):
     # uav1's first brick (green B1.1) falls in transit; the green pile has no spare: the wall
     # is one green brick short.  The lost slot is rebuilt with the pile's next green brick,
     # and the highest green slot (it holds up least) stays empty with what rests on it.
-    result = fly_in_mock(mission, plan, tmp_path, SPEEDUP, "px4", progress=False, say=quiet,
+    result = fly_in_mock(mission, chain, tmp_path, SPEEDUP, "px4", progress=False, say=quiet,
                          faults=Faults(drop_at={"uav1": 8.0}), replan="gpgp")
     s = result.summary
     assert result.outcome.replans and "brick_lost" in result.outcome.replans[0].reason
     short = {b: why for b, why in s.out_of_reach.items() if "pile has no" in why}
     assert len(short) == 1
     (b, why), = short.items()
-    colour = plan.bricks[b]["colour"]
+    colour = chain.bricks[b]["colour"]
     assert colour in why
-    highest = max((x for x in plan.bricks if plan.bricks[x]["colour"] == colour),
+    highest = max((x for x in chain.bricks if chain.bricks[x]["colour"] == colour),
                   key=lambda x: (int(x[1:].split(".")[0]), x))
     assert b == highest
     for other, why in s.out_of_reach.items():
@@ -233,7 +243,7 @@ def test_a_brick_lost_without_a_spare_leaves_a_slot_and_what_rests_on_it(mission
     complete, right = wall_verdict(s)
     assert not complete and right and s.best_allowed and not s.failure
     built = {x["id"] for x in s.wall["slots"] if x["placed"]}
-    assert built == set(plan.bricks) - set(s.out_of_reach)
+    assert built == set(chain.bricks) - set(s.out_of_reach)
     no_vehicle_airborne(result)
 
 
@@ -245,7 +255,8 @@ def test_a_joint_brick_lost_in_transit_is_lost_once_and_replaced_from_the_spare(
     # the stale "carrying" made it a second loss that used up the spare; the re-plan now
     # resets what each runner holds to the state's)
     m = with_spares(mission, orange=1)
-    result = fly_in_mock(m, plan_of(m), tmp_path, SPEEDUP, "px4", progress=False, say=quiet,
+    result = fly_in_mock(m, plan_of(m, "chain"), tmp_path, SPEEDUP, "px4", progress=False,
+                         say=quiet,
                          faults=Faults(drop_at={"uav2": 85.0}), replan="gpgp")
     s = result.summary
     assert s.wall["debris"] and s.wall["debris"][0]["colour"] == "orange"
@@ -255,28 +266,28 @@ def test_a_joint_brick_lost_in_transit_is_lost_once_and_replaced_from_the_spare(
     no_vehicle_airborne(result)
 
 
-def test_a_uav_dying_leaves_the_survivors_to_build_what_they_can(mission, plan, tmp_path):
+def test_a_uav_dying_leaves_the_survivors_to_build_what_they_can(mission, chain, tmp_path):
     # uav2 dies early: the orange B1.3 needs two UAVs, so it and all that rests on it go
-    result = fly_in_mock(mission, plan, tmp_path, SPEEDUP, "px4", progress=False, say=quiet,
+    result = fly_in_mock(mission, chain, tmp_path, SPEEDUP, "px4", progress=False, say=quiet,
                          faults=Faults(die={"uav2": 30.0}), replan="gpgp")
     out, s = result.outcome, result.summary
     assert "uav2" in out.out and "link" in out.out["uav2"]
     assert "B1.3" in s.out_of_reach and "UAV" in s.out_of_reach["B1.3"]
     built = {x["id"] for x in s.wall["slots"] if x["placed"]}
-    assert built == set(plan.bricks) - set(s.out_of_reach) == {"B1.1", "B1.2", "B1.4"}
+    assert built == set(chain.bricks) - set(s.out_of_reach) == {"B1.1", "B1.2", "B1.4"}
     assert s.best_allowed and not s.failure
     no_vehicle_airborne(result)
 
 
 def test_a_carrier_dying_over_the_slot_leaves_its_brick_there_and_nothing_on_it(
-        mission, plan, tmp_path):
+        mission, chain, tmp_path):
     # uav2 dies in the joint descent of the orange B1.3 (flown about 95-101 s after the
     # start, the mock clock runs ~3.6 s ahead of the plan clock): the brick
     # falls into its slot; no spare could go there, so neither it nor what rests on it is
     # built — nobody stacks bricks on the fallen one.  uav2 stays where it died, over the
     # wall: the slots next to it (B1.4, and the layers above) cannot be worked on without
     # coming closer than min_separation_m, so they are out too, and nobody collides with it
-    result = fly_in_mock(mission, plan, tmp_path, SPEEDUP, "px4", progress=False, say=quiet,
+    result = fly_in_mock(mission, chain, tmp_path, SPEEDUP, "px4", progress=False, say=quiet,
                          faults=Faults(die={"uav2": 100.0}), replan="gpgp")
     s = result.summary
     assert any(e["detail"].startswith("B1.3: lost brick B1.3 may lie on it")
@@ -291,17 +302,17 @@ def test_a_carrier_dying_over_the_slot_leaves_its_brick_there_and_nothing_on_it(
     no_vehicle_airborne(result)
 
 
-def test_a_low_battery_lands_the_uav_and_the_others_carry_on(mission, plan, tmp_path):
+def test_a_low_battery_lands_the_uav_and_the_others_carry_on(mission, chain, tmp_path):
     # uav1 starts at 45 % (its battery_min_pct is 40): after about a minute in the air it
     # is told to land and is out; the others re-plan (ArduPilot flavour)
-    result = fly_in_mock(mission, plan, tmp_path, SPEEDUP, "ardupilot", progress=False,
+    result = fly_in_mock(mission, chain, tmp_path, SPEEDUP, "ardupilot", progress=False,
                          say=quiet, faults=Faults(low_battery={"uav1": 45.0}), replan="gpgp")
     out, s = result.outcome, result.summary
     assert "battery_low" in out.out["uav1"] and "below battery_min_pct" in out.out["uav1"]
     assert "uav1" in {e["agent"] for e in events(result, "landed")}
     assert out.replans and "uav1 battery_low" in out.replans[0].reason
     built = {x["id"] for x in s.wall["slots"] if x["placed"]}
-    assert built == set(plan.bricks) - set(s.out_of_reach) and "B1.3" not in built
+    assert built == set(chain.bricks) - set(s.out_of_reach) and "B1.3" not in built
     assert wall_verdict(s)[1] and s.best_allowed and not s.failure
     no_vehicle_airborne(result)
 
@@ -312,7 +323,7 @@ def test_the_ugv_dying_leaves_its_bricks_to_the_uavs(tmp_path):
     from planner.mission import load_mission
 
     m2 = load_mission(MISSIONS / "paper_mission2.yaml")
-    plan2 = plan_of(m2)
+    plan2 = plan_of(m2, "chain")
     assert any(i["agents"] == ["ugv1"] for i in plan2.bricks.values())
     result = fly_in_mock(m2, plan2, tmp_path, SPEEDUP, "ardupilot", progress=False,
                          say=quiet, faults=Faults(die={"ugv1": 60.0}), replan="gpgp")
@@ -325,10 +336,10 @@ def test_the_ugv_dying_leaves_its_bricks_to_the_uavs(tmp_path):
     no_vehicle_airborne(result)
 
 
-def test_the_safe_state_when_the_policy_gives_up(mission, plan, tmp_path):
+def test_the_safe_state_when_the_policy_gives_up(mission, chain, tmp_path):
     m = replace(mission, recovery=replace(mission.recovery,
                                           responses=(("link_lost", "safe_stop"),)))
-    result = fly_in_mock(m, plan, tmp_path, SPEEDUP, "px4", progress=False, say=quiet,
+    result = fly_in_mock(m, chain, tmp_path, SPEEDUP, "px4", progress=False, say=quiet,
                          faults=Faults(die={"uav2": 30.0}), replan="gpgp")
     out = result.outcome
     assert not out.ok and "link lost" in out.failure and out.replans == []
@@ -345,7 +356,7 @@ def test_demo_with_faults_exits_3_listing_what_is_missing(tmp_path, capsys):
     faults = tmp_path / "f.yaml"
     faults.write_text("faults:\n  die: {uav2: 12}\n  seed: 1\n")
     rc = main(["demo", "--faults", str(faults), "--speedup", str(SPEEDUP), "--flavour", "px4",
-               "--quiet", "-o", str(tmp_path / "demo")])
+               "--model", "chain", "--quiet", "-o", str(tmp_path / "demo")])
     out = capsys.readouterr().out
     assert rc == 3, out
     assert "demo: the best the faults allowed — 8 slot(s) missing: B1.3 (needs 2 UAVs" in out
@@ -367,12 +378,12 @@ def test_demo_with_a_broken_faults_file_exits_2_without_a_traceback(tmp_path, ca
     assert main(["demo", "--faults", str(tmp_path / "none.yaml"), "-o", str(tmp_path / "d")]) == 2
 
 
-def test_overrun_replans_when_switched_on(mission, plan, tmp_path):
+def test_overrun_replans_when_switched_on(mission, chain, tmp_path):
     # a tiny share: the first action that ends late predicts an overrun -> one re-plan per
     # version, and the wall is still built
     m = replace(mission, recovery=replace(mission.recovery, overrun_replan=True,
                                           overrun_share=0.01))
-    result = fly_in_mock(m, plan, tmp_path, SPEEDUP, "px4", progress=False, say=quiet,
+    result = fly_in_mock(m, chain, tmp_path, SPEEDUP, "px4", progress=False, say=quiet,
                          replan="gpgp")
     reasons = [r.reason for r in result.outcome.replans]
     assert reasons and all(r == "overrun" for r in reasons)
