@@ -148,7 +148,10 @@ def _run_agent(args, mission, agent_id: str, mission_id: str, params_in: dict) -
         params = GpgpParams.from_options(params_in)
     except (TypeError, ValueError) as exc:
         raise InputError([Problem("--param", str(exc))]) from None
-    problem = derive_problem(mission, model=model_of(args.variant))
+    # one process per robot plans and flies the paper's chain: under zones a joint pair's
+    # work lease is asked by each partner alone, and the other partner blocks it (a known
+    # gap, docs/distributed.md)
+    problem = derive_problem(mission, model=model_of(args.variant, "chain"))
     team = tuple(a.id for a in problem.agents)
     listen, connect = tuple(args.listen), tuple(args.connect)
     if not (args.zenoh or listen or connect or args.scouting):
