@@ -186,6 +186,11 @@ class Airspace:
         self._parted()
         return [p for p in out if p in self.parting]
 
+    def out_in_the_way(self, leases) -> list[str]:
+        """Holders out of the team whose lease (where they stay) conflicts with `leases`."""
+        return sorted({h for h in self.out for g in self.held.get(h, [])
+                       if any(self.conflicts(x, g) for x in leases)})
+
     def _parted(self) -> None:
         """Parting pairs whose leases are apart again lose their exemption."""
         for pair in list(self.parting):

@@ -217,15 +217,22 @@ class UgvRunner(Leasing, Runner):
             yield from self.control_and_arm()
         h = self.cfg.home
         home = Lease(self.id, disc(h[:2], self.air.margin_m), self.ground(), "standing at home")
-        yield from self.acquire(lambda: (self.drive_lease(h[:2], "home"), home), math.inf)
-        limit = self.now + HOME_DRIVE_S
-        reached = True
-        for _ in self.drive(Pose(h[0], h[1], math.radians(self.cfg.home_yaw_deg))):
-            if self.now > limit:
-                self.log("home", f"not reached within {HOME_DRIVE_S:g} s: holding here")
-                reached = False        # it keeps the lease of its way home, where it stands
-                break
-            yield
+        way = (self.drive_lease(h[:2], "home"), home)
+        blocked = self.air.out_in_the_way(way)
+        reached = False
+        if blocked:                    # a vehicle out stays there: it would wait for ever
+            self.log("home", f"the way home passes {', '.join(blocked)} (out, where it "
+                     "stays): holding here")
+        else:
+            yield from self.acquire(lambda: way, math.inf)
+            limit = self.now + HOME_DRIVE_S
+            reached = True
+            for _ in self.drive(Pose(h[0], h[1], math.radians(self.cfg.home_yaw_deg))):
+                if self.now > limit:
+                    self.log("home", f"not reached within {HOME_DRIVE_S:g} s: holding here")
+                    reached = False    # it keeps the lease of its way home, where it stands
+                    break
+                yield
         if reached:
             self.rest = (h[0], h[1])
             self.keep(home)

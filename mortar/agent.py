@@ -18,6 +18,8 @@ from pathlib import Path
 
 from planner.fields import InputError, Problem
 
+AGENT_MODEL = "chain"     # what one process per robot plans and flies (docs/distributed.md)
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("agent", help="one robot's process: plan with its peers over Zenoh",
@@ -151,7 +153,7 @@ def _run_agent(args, mission, agent_id: str, mission_id: str, params_in: dict) -
     # one process per robot plans and flies the paper's chain: under zones a joint pair's
     # work lease is asked by each partner alone, and the other partner blocks it (a known
     # gap, docs/distributed.md)
-    problem = derive_problem(mission, model=model_of(args.variant, "chain"))
+    problem = derive_problem(mission, model=model_of(args.variant, AGENT_MODEL))
     team = tuple(a.id for a in problem.agents)
     listen, connect = tuple(args.listen), tuple(args.connect)
     if not (args.zenoh or listen or connect or args.scouting):
@@ -226,7 +228,8 @@ def _report_plan(args, mission, agent_id, mission_id, params, lease, team, out) 
     params_set = {k: v for k, v in params.as_dict().items() if v != getattr(GpgpParams(), k)}
     record = AgentSchedule(
         agent_id, mission.name, mission.sha256,
-        {"name": "gpgp", "variant": args.variant, "seed": args.seed, "params": params_set},
+        {"name": "gpgp", "variant": args.variant, "seed": args.seed, "params": params_set,
+         "model": AGENT_MODEL},
         out.final, out.info, {"kind": "zenoh", "mission_id": mission_id, "session": out.session,
                               "lease_ms": lease, **out.transport},
         {"started_unix": out.started_unix, "finished_unix": out.finished_unix,

@@ -34,6 +34,14 @@ def plan(mission):
         return plan_mission(mission, "exact")[0]
 
 
+@pytest.fixture(scope="module")
+def chain(mission):
+    """The chain model's plan, for a scenario timed against it (uav2 dies at 30 s, between
+    its bricks; under the zone plan it is then in the joint descent of B1.3)."""
+    from planner.solvers import SolveOptions, plan_mission
+    return plan_mission(mission, "gpgp", SolveOptions(model="chain"))[0]
+
+
 def quiet(_text: str) -> None:
     pass
 
@@ -149,7 +157,8 @@ def test_a_gripper_that_closes_on_nothing_fails_the_pickup(mission, plan):
                for line in result.outcome.safe_state), result.outcome.safe_state
 
 
-def test_a_vehicle_dying_mid_run_stops_everything_safely(mission, plan):
+def test_a_vehicle_dying_mid_run_stops_everything_safely(mission, chain):
+    plan = chain
     result = fly_in_mock(mission, plan, None, SPEEDUP, faults=Faults(die={"uav2": 30.0}),
                          progress=False, say=quiet)
     assert not result.ok

@@ -169,10 +169,11 @@ def test_a_missed_grasp_is_retried_and_the_wall_is_built(mission, plan, tmp_path
     no_vehicle_airborne(result)
 
 
-def test_a_joint_partner_keeps_its_end_while_the_other_retries(mission, plan, tmp_path):
-    # gripper failures p = 0.2, seed 30: the world's draws give the two grabs before it a
-    # hold and exactly one miss on one end of the orange B1.3 (later grabs may miss too)
-    result = fly_in_mock(mission, plan, tmp_path, SPEEDUP, "px4", progress=False, say=quiet,
+def test_a_joint_partner_keeps_its_end_while_the_other_retries(mission, chain, tmp_path):
+    # gripper failures p = 0.2, seed 30: under the chain plan the world's draws give the two
+    # grabs before it a hold and exactly one miss on one end of the orange B1.3 (later
+    # grabs may miss too)
+    result = fly_in_mock(mission, chain, tmp_path, SPEEDUP, "px4", progress=False, say=quiet,
                          faults=Faults(gripper_failure_p=0.2, seed=30), replan="gpgp")
     retries = [e for e in events(result, "retry") if e["action"].endswith("/B1.3")]
     assert len(retries) == 2

@@ -122,7 +122,10 @@ def assemble_plan(mission: Mission, schedules: list[AgentSchedule],
     from planner.solvers import model_of
 
     lead_variant = next((s.solver.get("variant") for s in schedules), "mortar") or "mortar"
-    problem = problem or derive_problem(mission, model=model_of(lead_variant))
+    # the model the agents planned under (schedules of before it was recorded: the chain,
+    # which the agents planned under then as now)
+    lead_model = next((s.solver.get("model") for s in schedules), None) or "chain"
+    problem = problem or derive_problem(mission, model=model_of(lead_variant, lead_model))
     team = sorted(a.id for a in problem.agents)
     problems: list[FieldProblem] = []
     by_agent: dict[str, AgentSchedule] = {}
