@@ -59,8 +59,10 @@ def run_team(mission: Path, team: list[str], out: Path, scheme="tcp", extra=()):
 
 
 def plan_in_process(mission: Path, out: Path) -> dict:
-    subprocess.run([PYTHON, "-m", "mortar", "plan", str(mission), "-o", str(out)], cwd=ROOT,
-                   check=True, capture_output=True)
+    """The same mission planned in one process, under the model the agents plan under."""
+    from mortar.agent import AGENT_MODEL
+    subprocess.run([PYTHON, "-m", "mortar", "plan", str(mission), "--model", AGENT_MODEL,
+                    "-o", str(out)], cwd=ROOT, check=True, capture_output=True)
     return json.loads(out.read_text())
 
 
@@ -342,7 +344,9 @@ def test_demo_distributed_builds_paper_mission1(tmp_path):
         assert f"process {a}: exit 0, CPU " in stdout
     summary = json.loads((out / "summary.json").read_text())
     assert summary["ok"] and summary["wall"]["ok"]
-    assert 0.9 <= summary["executed_makespan_ratio"] <= 1.15
+    # the chain's paper timings do not know the descents slowed for stale setpoints (about
+    # 1.2 s each, executive/stale.py): 1.155 measured at 3x, 2026-12-16
+    assert 0.9 <= summary["executed_makespan_ratio"] <= 1.2
     procs = summary["processes"]
     assert set(procs) == {"uav1", "uav2", "ugv1"}
     assert all(v["exit"] == 0 and v["cpu_s"] > 0 for v in procs.values())
