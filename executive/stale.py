@@ -6,8 +6,9 @@ setpoint, ArduPilot's SET_POSITION_TARGET with velocity) commands
 keeps flying the last setpoint until its own loss timeout (PX4 COM_OF_LOSS_T) switches it
 to a hold, and that setpoint's rest point is not `p_sp` but `p_sp + v_ff / K`: a copter
 descending at 1.5 m/s towards a slot comes to rest 1.5 m below the frozen setpoint
-(K = 1/s).  Near the end of a descent that is below the surface it descends to: the copter
-sits down on the wall or the pile, its land detector disarms it, and the brick is lost.
+(K = 1/s).  Near the end of a descent that rest point lies below the surface it descends
+to: the copter sits down on the wall or the pile, its land detector disarms it, and the
+brick is lost.
 
 The rule: every setpoint sent has its rest point no lower than a floor,
 `-v_ff,z <= K (z_sp - floor)`.  It holds for any outage length and needs no knowledge of
