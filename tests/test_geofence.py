@@ -111,7 +111,8 @@ def test_a_runner_never_sends_a_setpoint_outside_the_arena(mission1, fence, targ
     assert link.sent
     for pos_ned, _, _ in link.sent:
         assert inside(box, frames.ned_to_enu(pos_ned, home), 1e-6)
-    out = [p for p in targets if not box.contains(p)]
+    # a target out by less than a micrometre (hypothesis found -6e-246) is not flown outside
+    out = [p for p in targets if not inside(box, p, 1e-6)]
     events = [r.event for r in log.records]
     if out:
         assert "geofence" in events
