@@ -38,19 +38,30 @@ LINGER_S = 5.0              # wall s at most to get my last events to every peer
 
 
 class MissionClock:
-    """Mission seconds: the wall clock's Unix time × rate (shared by every process)."""
+    """Mission seconds: Unix time × rate, shared by every process.
+
+    The Unix time is read once, when the clock is made, and carried on by the monotonic
+    clock: a step of the system clock afterwards (an NTP or VM time sync) moves neither
+    the link-loss watch nor the action deadlines.  Processes that made their clocks
+    before such a step agree to the accuracy their system clocks had then."""
 
     def __init__(self, rate: float = 1.0):
         if not rate > 0:
             raise ValueError(f"clock rate must be positive, got {rate:g}")
         self.rate = float(rate)
+        self._unix0 = time.time()
+        self._mono0 = time.monotonic()
 
     @property
     def speedup(self) -> float:
         return self.rate
 
+    def unix(self) -> float:
+        """Unix seconds by this clock (the system clock as it was when the clock was made)."""
+        return self._unix0 + (time.monotonic() - self._mono0)
+
     def now(self) -> float:
-        return time.time() * self.rate
+        return self.unix() * self.rate
 
     def sleep(self, seconds: float) -> None:
         time.sleep(max(0.0, seconds) / self.rate)
@@ -179,7 +190,7 @@ def fly_agent(mission, plan: Plan, me: str, configs: dict, session, liveness, mi
         if bad:
             return _refused(board, watch, result, out, "; ".join(
                 f"{c.agent}: {c.name} — {c.detail}" for c in bad), say)
-        board.announce_ready(time.time())
+        board.announce_ready(clock.unix())
         why = _barrier(board, watch, team, join_s)
         if why:
             return _refused(board, watch, result, out, why, say)
@@ -188,7 +199,7 @@ def fly_agent(mission, plan: Plan, me: str, configs: dict, session, liveness, mi
         write_atomic(out / "start.json", json.dumps({
             "start_unix": start_unix[0], "rate": rate,
             "makespan_s": plan.metrics.makespan_s}) + "\n")
-        while time.time() < start_unix[0]:
+        while clock.unix() < start_unix[0]:
             watch.check()
             time.sleep(0.01)
         log = ExecLog(out / "execution.jsonl", progress_printer(say) if progress else None)

@@ -263,3 +263,25 @@ def test_claims_over_zenoh_links_with_injected_loss_and_delay():
             t.close()
         for s in sessions:
             s.close()
+
+
+def test_the_mission_clock_does_not_jump_when_the_system_clock_steps(monkeypatch):
+    """A CI run lost both UAV agents at once — "nothing heard for 54.9 s" and a GP "timed out
+    after 55.9 s" at rate 3 — when the system clock stepped by about 18 s: the mission clock
+    read time.time() on every call.  It now reads it once and runs on the monotonic clock."""
+    import time as _time
+
+    from executive import distributed_run
+
+    real = _time.time
+    step = [0.0]
+    monkeypatch.setattr(distributed_run.time, "time", lambda: real() + step[0])
+    clock = distributed_run.MissionClock(3.0)
+    before, unix_before = clock.now(), clock.unix()
+    step[0] = 18.3                      # the system clock steps forward
+    after, unix_after = clock.now(), clock.unix()
+    assert 0.0 <= after - before < 0.3
+    assert 0.0 <= unix_after - unix_before < 0.1
+    step[0] = -3600.0                   # and back, by an hour
+    assert clock.now() >= after
+    assert abs(clock.unix() - real()) < 0.1     # it still tells Unix time as it was when made
