@@ -3,11 +3,12 @@
 Every process holds the same plan, so every process can list the same *claims*: each GP
 and GW action claims the column over its pile brick or slot (held until that agent frees
 it after PU or PD).  The claims are put in one total order known to all: the planned start
-of the claiming action, then agent id, then action id.  Claim k is *blocked by* every
-earlier claim j of another agent, for another brick (joint partners never conflict), whose
-column lies closer than the claim radius.
-
-    claim k is granted  <=>  every claim that blocks k has been released.
+of the use the claim is for (the PU after a GP, the PD after a GW), then agent id, then
+action id.  Not the claiming action's start: under the zone model a UGV's long drive to
+the wall can start, and even end, before the drive of the UAVs that lay the brick it rests
+on; ordered so, the UGV's claim blocked the UAVs' while the UGV waited for its support — a
+deadlock.  Ordered by the plan's own use times, a claim never waits for one whose brick
+the plan lays after its own.
 
 Why two agents never hold overlapping columns at once, whatever the delay or loss: take
 two overlapping claims j < k of different agents for different bricks.  k is granted only
@@ -45,7 +46,7 @@ class Claim:
     action: str                    # the claiming action's id
     brick: str
     xy: tuple[float, float]        # the column (the vehicle's origin above the target)
-    start_s: float                 # planned start of the claiming action
+    use_s: float                   # planned start of the PU or PD it is for
 
 
 def column(action, cfg) -> tuple[float, float]:
@@ -61,12 +62,15 @@ def claim_table(plan: Plan, configs: dict) -> list[Claim]:
     """Every claim of the plan in the one order all processes agree on."""
     rows = []
     for agent, entry in plan.agents.items():
+        uses = {(a.action, a.brick): a.start_s for a in entry["actions"]
+                if a.action in ("PU", "PD")}
         for a in entry["actions"]:
             if a.action in CLAIMING:
-                rows.append((a.start_s, agent, a.id, a.brick, column(a, configs.get(agent))))
+                use = uses.get(("PU" if a.action == "GP" else "PD", a.brick), a.end_s)
+                rows.append((use, agent, a.id, a.brick, column(a, configs.get(agent))))
     rows.sort(key=lambda r: (round(r[0], 6), r[1], r[2]))
-    return [Claim(k, agent, aid, brick, xy, start)
-            for k, (start, agent, aid, brick, xy) in enumerate(rows)]
+    return [Claim(k, agent, aid, brick, xy, use)
+            for k, (use, agent, aid, brick, xy) in enumerate(rows)]
 
 
 def blockers(claims: list[Claim], radius_m: float) -> dict[int, tuple[int, ...]]:
@@ -132,9 +136,11 @@ class NetAirspace(Airspace):
                 out += [(b.claim_list[j].agent, f"its earlier claim for "
                          f"{b.claim_list[j].brick}") for j in b.blocking.get(c.index, ())
                         if j not in b.released]
+            mates = b.partners(brick)
             out += [(other, f"stands within {b.claim_radius_m:g} m of the column")
                     for other, p in b.positions.items()
-                    if other != holder and math.dist(p[:2], xy) < b.claim_radius_m]
+                    if other != holder and other not in mates
+                    and math.dist(p[:2], xy) < b.claim_radius_m]
         return sorted(set(out))
 
     def _columns(self, holder: str) -> list[tuple[str, tuple[float, float], str]]:

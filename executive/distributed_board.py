@@ -259,6 +259,12 @@ class NetBoard(Board):
         return r
 
     # ------------------------------------------------------------------ airspace
+    def partners(self, brick: str) -> set[str]:
+        """The agents the plan gives `brick` to (a joint brick's pair).  They stand 1.2 m
+        apart carrying it, so one never keeps the other's claim from being granted; taken
+        from the plan, not from the partner's request, which may not have arrived yet."""
+        return {c.agent for c in self.claim_list if c.brick == brick}
+
     def _my_claim(self, brick: str | None) -> Claim | None:
         for c in self.claim_list:
             if c.agent == self.me and c.brick == brick and c.index not in self.released:
@@ -275,7 +281,7 @@ class NetBoard(Board):
         xy = (float(xy[0]), float(xy[1]))
         if c.index in self.held:
             return True
-        mates = {a for a, (_, b) in {**self.requests, **self.claims}.items() if b == brick}
+        mates = self.partners(brick)
         clear = all(other == agent or other in mates or _dist(p, xy) >= self.claim_radius_m
                     for other, p in self.positions.items())
         if granted(c.index, self.blocking, self.released) and clear:

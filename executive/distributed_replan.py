@@ -38,6 +38,7 @@ from executive.runner import ActionFailed
 from planner.state import AgentState, MissionState
 
 AGREE_S = 10.0            # wall s for every survivor's halt to arrive
+PARTNER_S = 10.0          # wall s for a joint partner's failure to arrive after its miss
 
 
 @dataclass
@@ -140,6 +141,13 @@ def around_obstacles(mission, state: MissionState, problem, obstacles, radius_m:
     return state, problem, dropped
 
 
+def _let_go(r):
+    """Open the gripper on my end of a joint brick the partner did not hold (the brick
+    stays on the pile), then hover for the re-plan."""
+    yield from r.open_gripper()
+    yield from r.hover()
+
+
 def why_out(lost: dict) -> str:
     """Why a peer is out of the team (Watch.lost's entry for it)."""
     if lost.get("failed"):
@@ -164,6 +172,7 @@ class NetRecoverer:
         self._result: tuple | None = None
         self.timings: list[dict] = []      # per re-plan: detection, agreement, planning (wall)
         self.obstacles: list = []          # (lost agent, xy) where it stays
+        self._partner_wait: tuple | None = None   # (wall deadline, my failure) — see on_failure
 
     @property
     def runner(self):
@@ -188,7 +197,20 @@ class NetRecoverer:
         return all(p in done or p in self.board.byes for p in self.survivors())
 
     def on_failure(self, r, exc, t: float):
-        return exc                          # my own failure: my safe state; peers stop
+        """My own failure: my safe state, and the survivors re-plan without me — unless
+        the failure was my joint partner's (its end of the brick missed, mine held): then
+        I hover and wait for the partner's failure to come in, and re-plan as a survivor.
+        If it has not come within PARTNER_S, the failure stands."""
+        if exc.kind == "grasp_missed" and getattr(r, "grasp_held", False) \
+                and self.phase == "run" and self._partner_wait is None:
+            self.ex.log.add(t, r.id, exc.action, "failed", None, f"[{exc.kind}] {exc.reason}")
+            self.ex.log.add(t, r.id, exc.action, "recovery", None,
+                            "the partner missed its end: hovering, to re-plan without it")
+            self._partner_wait = (time.monotonic() + PARTNER_S, exc)
+            r.hold_now()
+            r._program = _let_go(r)
+            return None
+        return exc
 
     def fill(self, out) -> None:
         out.replans = list(self.replans)
@@ -200,9 +222,10 @@ class NetRecoverer:
             return self._run(t)
         if self.phase == "drain":
             r = self.runner
-            if not (r.hovering or r.done) and self.me in self.board.requests:
-                r.hold_now()          # waiting for airspace: it may never come (the lost
-                #                       vehicle may stand in it); give the action up
+            if not (r.hovering or r.done) and (self.me in self.board.requests
+                                               or r.waiting_supports):
+                r.hold_now()          # waiting for airspace or supports: they may never
+                #                       come (the lost vehicle may stand in it, or lay them)
             if r.hovering or r.done:
                 self._halt(t)
             return None
@@ -213,6 +236,11 @@ class NetRecoverer:
     # -- phases -----------------------------------------------------------------------------
     def _run(self, t: float):
         new = [a for a in self.watch.lost if a not in self.out]
+        if self._partner_wait is not None:
+            if new:
+                self._partner_wait = None
+            elif time.monotonic() > self._partner_wait[0]:
+                return self._partner_wait[1]
         if new:
             for a in new:
                 self.out[a] = why_out(self.watch.lost[a])
@@ -244,7 +272,10 @@ class NetRecoverer:
         if r.done or r.hovering:
             return
         partners = set(r.current.partners) if r.current else set()
-        if r.current is None or partners & set(self.out) or self.me in self.board.requests:
+        # waiting for its supports' PDs or for airspace, it may wait for ever on the lost
+        # robot (as in process, executive/replan.py): it gives the action up at once
+        waiting = r.waiting_supports or self.me in self.board.requests
+        if r.current is None or partners & set(self.out) or waiting:
             r.hold_now()
         else:
             r.hold_after = True

@@ -18,8 +18,6 @@ from pathlib import Path
 
 from planner.fields import InputError, Problem
 
-AGENT_MODEL = "chain"     # what one process per robot plans and flies (docs/distributed.md)
-
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("agent", help="one robot's process: plan with its peers over Zenoh",
@@ -150,10 +148,8 @@ def _run_agent(args, mission, agent_id: str, mission_id: str, params_in: dict) -
         params = GpgpParams.from_options(params_in)
     except (TypeError, ValueError) as exc:
         raise InputError([Problem("--param", str(exc))]) from None
-    # one process per robot plans and flies the paper's chain: under zones a joint pair's
-    # work lease is asked by each partner alone, and the other partner blocks it (a known
-    # gap, docs/distributed.md)
-    problem = derive_problem(mission, model=model_of(args.variant, AGENT_MODEL))
+    model = model_of(args.variant)        # zones for mortar, the paper's chain for paper
+    problem = derive_problem(mission, model=model)
     team = tuple(a.id for a in problem.agents)
     listen, connect = tuple(args.listen), tuple(args.connect)
     if not (args.zenoh or listen or connect or args.scouting):
@@ -222,6 +218,7 @@ def _fly(args, mission, problem, agent_id, mission_id, session, liveness, out, p
 def _report_plan(args, mission, agent_id, mission_id, params, lease, team, out) -> int:
     from planner.gpgp.assemble import AgentSchedule, write_schedule
     from planner.gpgp.params import GpgpParams
+    from planner.solvers import model_of
 
     for why in out.refused:
         print(f"warning: {agent_id}: refused {why}", file=sys.stderr)
@@ -229,7 +226,7 @@ def _report_plan(args, mission, agent_id, mission_id, params, lease, team, out) 
     record = AgentSchedule(
         agent_id, mission.name, mission.sha256,
         {"name": "gpgp", "variant": args.variant, "seed": args.seed, "params": params_set,
-         "model": AGENT_MODEL},
+         "model": model_of(args.variant)},
         out.final, out.info, {"kind": "zenoh", "mission_id": mission_id, "session": out.session,
                               "lease_ms": lease, **out.transport},
         {"started_unix": out.started_unix, "finished_unix": out.finished_unix,

@@ -59,10 +59,9 @@ def run_team(mission: Path, team: list[str], out: Path, scheme="tcp", extra=()):
 
 
 def plan_in_process(mission: Path, out: Path) -> dict:
-    """The same mission planned in one process, under the model the agents plan under."""
-    from mortar.agent import AGENT_MODEL
-    subprocess.run([PYTHON, "-m", "mortar", "plan", str(mission), "--model", AGENT_MODEL,
-                    "-o", str(out)], cwd=ROOT, check=True, capture_output=True)
+    """The same mission planned in one process, under the default model (the agents')."""
+    subprocess.run([PYTHON, "-m", "mortar", "plan", str(mission), "-o", str(out)], cwd=ROOT,
+                   check=True, capture_output=True)
     return json.loads(out.read_text())
 
 
@@ -344,8 +343,9 @@ def test_demo_distributed_builds_paper_mission1(tmp_path):
         assert f"process {a}: exit 0, CPU " in stdout
     summary = json.loads((out / "summary.json").read_text())
     assert summary["ok"] and summary["wall"]["ok"]
-    # the chain's paper timings do not know the descents slowed for stale setpoints (about
-    # 1.2 s each, executive/stale.py): 1.155 measured at 3x, 2026-12-16
+    # the zone plan, flown across processes: 1.131 measured at 3x, 2026-12-16 (1.07 in
+    # process; the claims' one total order makes a vehicle that is ready first wait for an
+    # earlier claim, docs/distributed.md)
     assert 0.9 <= summary["executed_makespan_ratio"] <= 1.2
     procs = summary["processes"]
     assert set(procs) == {"uav1", "uav2", "ugv1"}
@@ -357,6 +357,7 @@ def test_demo_distributed_builds_paper_mission1(tmp_path):
     assert {r["agent"] for r in joint} == {"uav1", "uav2"}     # the joint carry, two processes
     plan = json.loads((out / "plan.json").read_text())
     assert plan["solver"]["transport"] == "zenoh" and plan["solver"]["processes"] == 3
+    assert plan["solver"]["model"] == "zones"
 
 
 def test_survivors_replan_when_a_uav_agent_is_killed(tmp_path):
@@ -395,7 +396,9 @@ def test_survivors_replan_when_a_uav_agent_is_killed(tmp_path):
 def test_survivors_replan_when_a_uav_agent_fails(tmp_path):
     """uav1's grabs all miss: after its retries it fails and comes to its own safe state;
     the survivors take it out of the team (as for a lost one), re-plan over Zenoh and
-    build what they still can — a peer's failure no longer stops everyone."""
+    build what they still can — a peer's failure no longer stops everyone.  Its first
+    brick is the joint orange B1.3 with uav2: uav2, whose end held, is not failed with it
+    (it lets go, hovers and re-plans as a survivor)."""
     from executive.distributed_demo import run_demo_distributed
     from sitl_mock import Faults
     from sitl_mock.realism import Realism
@@ -417,6 +420,9 @@ def test_survivors_replan_when_a_uav_agent_fails(tmp_path):
     placed = [s["id"] for s in wall["slots"] if s["placed"]]
     assert len(placed) == rp["placed"] + rp["to_build"]       # all the survivors could
     assert not wall["extra"] and not wall["collisions"]
+    records = [json.loads(line) for line in (out / "execution.jsonl").read_text().splitlines()]
+    assert any(r["agent"] == "uav2" and r["event"] == "recovery" and "partner" in r["detail"]
+               for r in records)
 
 
 def test_flying_agent_and_distributed_demo_refuse_bad_input(tmp_path):

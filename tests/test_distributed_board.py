@@ -172,9 +172,34 @@ def test_the_claim_order_comes_from_the_plan(tmp_path):
     table = claim_table(plan, configs)
     n = sum(1 for e in plan.agents.values() for a in e["actions"] if a.action in ("GP", "GW"))
     assert len(table) == n and [c.index for c in table] == list(range(n))
-    assert [c.start_s for c in table] == sorted(c.start_s for c in table)
+    assert [c.use_s for c in table] == sorted(c.use_s for c in table)
     # the same table in another process (another dict order of the configs)
     assert claim_table(plan, dict(reversed(list(configs.items())))) == table
+
+
+@pytest.mark.parametrize("name", ["paper_mission1", "paper_mission2", "mbzirc2020"])
+def test_no_claim_waits_for_one_whose_brick_needs_its_own(name):
+    """A claim blocked by a claim for a brick that rests on (or waits for) its own brick is
+    a deadlock: the blocker is released only after a PD that needs this brick placed.
+    Ordered by the claiming actions' starts, paper_mission1's zone plan had one (ugv1's
+    drive to B2.2 starts before the UAV pair's drive to B1.3, which B2.2 rests on)."""
+    from planner.mission import load_mission
+    from planner.solvers import SolveOptions, plan_mission
+    from planner.wall import wall_bricks
+
+    from conftest import MISSIONS
+    mission = load_mission(MISSIONS / f"{name}.yaml")
+    plan, _ = plan_mission(mission, "gpgp", SolveOptions())
+    needs: dict[str, set[str]] = {}
+    for b in wall_bricks(mission):          # wall order: lower bricks first
+        needs[b.id] = set(b.supports) | set(b.shadows)
+        for x in list(needs[b.id]):
+            needs[b.id] |= needs[x]
+    table = claim_table(plan, {a.id: a for a in mission.agents})
+    block = blockers(table, 2.0)
+    bad = [(table[k].action, table[j].action) for k, js in block.items() for j in js
+           if table[k].brick in needs[table[j].brick]]
+    assert bad == []
 
 
 # ---------------------------------------------------------------- the same over Zenoh links
