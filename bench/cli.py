@@ -203,6 +203,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     r.add_argument("--faults", default=None, metavar="FILE",
                    help="mock fault settings (as `mortar sitl --faults`), e.g. a "
                         "battery_drain_x below 1 for a longer endurance")
+    r.add_argument("--plan", default=None, metavar="FILE",
+                   help="fly this plan file (one mission only) instead of planning with gpgp, "
+                        "e.g. the exact solver's")
     r.add_argument("--csv", default=None, metavar="PATH",
                    help="per-run CSV (default bench/results/separation.csv)")
     r.add_argument("--out", default=None, metavar="MD", help="e.g. docs/BENCHMARKS.md")
@@ -394,7 +397,10 @@ def cmd_separation(args: argparse.Namespace) -> int:
         raise InputError([Problem("--runs", f"must be at least 1, got {args.runs}")])
     if not args.speedup > 0:
         raise InputError([Problem("--speedup", f"must be positive, got {args.speedup}")])
+    if args.plan is not None and len(args.missions) != 1:
+        raise InputError([Problem("--plan", "needs exactly one mission (the plan's), got "
+                                  f"{len(args.missions)}")])
     return separation.main(args.missions, args.runs, args.seed, args.speedup,
                            _range(args.arm, "--arm"), _range(args.locate, "--locate"),
                            args.csv or separation.DEFAULT_CSV, args.out, _command(),
-                           args.model, _faults(args.faults))
+                           args.model, _faults(args.faults), args.plan)

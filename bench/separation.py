@@ -61,9 +61,11 @@ def fly_one(mission, plan, seed: int, speedup: float, arm, locate, faults=None) 
                res.refused or (res.outcome.failure if res.outcome else ""), outside)
 
 
-def render(runs: list[Run], command: str, arm, locate, model: str = "zones") -> str:
+def render(runs: list[Run], command: str, arm, locate, model: str = "zones",
+           flown: str = "") -> str:
+    flown = flown or f"plans with gpgp (model {model})"
     lines = ["## Separation under randomised timings", "",
-             f"`{command}` — every run plans with gpgp (model {model}) and flies in the mock "
+             f"`{command}` — every run {flown} and flies in the mock "
              f"with the UGV arm's grab and release cycle drawn uniformly from {arm[0]:g}–"
              f"{arm[1]:g} s and the locate phase from {locate[0]:g}–{locate[1]:g} s per event "
              "(seeded), the mock's realism on (hover offset, position noise, rover dead band: "
@@ -95,14 +97,29 @@ def render(runs: list[Run], command: str, arm, locate, model: str = "zones") -> 
 
 
 def main(missions: list[str], runs: int, seed: int, speedup: float, arm, locate,
-         csv_path, out: str | None, command: str, model: str = "zones", faults=None) -> int:
+         csv_path, out: str | None, command: str, model: str = "zones", faults=None,
+         plan_path: str | None = None) -> int:
+    """`plan_path`: fly this plan file (of the one mission given, checked against it)
+    instead of planning with gpgp."""
     from executive.demo import plan_for
+    from planner.check import check_plan
     from planner.mission import load_mission
+    from planner.plan import read_plan
 
     results: list[Run] = []
+    flown = ""
     for path in missions:
         mission = load_mission(path)
-        plan = plan_for(mission, "gpgp", lambda s: print(s, flush=True), model)
+        if plan_path is None:
+            plan = plan_for(mission, "gpgp", lambda s: print(s, flush=True), model)
+        else:
+            plan = read_plan(plan_path, mission)
+            problems = check_plan(mission, plan)
+            if problems:
+                raise RuntimeError(f"{plan_path} violates the model: {problems[0]}")
+            flown = (f"flies the {plan.solver.get('name')} plan {Path(plan_path).name} "
+                     f"(model {plan.solver.get('model')}, makespan "
+                     f"{plan.metrics.makespan_s:.1f} s)")
         for k in range(runs):
             r = fly_one(mission, plan, seed + k, speedup, arm, locate, faults)
             results.append(r)
@@ -110,7 +127,7 @@ def main(missions: list[str], runs: int, seed: int, speedup: float, arm, locate,
                   f"{r.collisions} collisions, min non-partner {r.min_nonpartner_m} m, "
                   f"ratio {r.ratio}, {r.wall_clock_s:.0f} s {r.failure}", flush=True)
             write_csv(results, csv_path)
-    text = render(results, command, arm, locate, model)
+    text = render(results, command, arm, locate, model, flown)
     print(text)
     if out:
         update_section("separation", text, out)
