@@ -152,6 +152,17 @@ class Evaluator:
     def new_calendars(self) -> Calendars | None:
         return Calendars(self.n_zones) if self.zoned else None
 
+    def enables(self) -> tuple[list[int], list[list[int]]]:
+        """The bricks' enables structure for a list schedule: per brick, how many bricks
+        enable it, and the bricks it enables (ascending)."""
+        n = len(self.preds)
+        sources = [{i for lst in self.preds[k] for i, _a, _d in lst} for k in range(n)]
+        succ: list[list[int]] = [[] for _ in range(n)]
+        for k in range(n):
+            for i in sources[k]:
+                succ[i].append(k)          # k ascends, so every list is sorted
+        return [len(x) for x in sources], succ
+
     def check_order(self, order: Sequence[int]) -> None:
         """ModelError unless `order` lists every brick once, after its enables' sources."""
         n = len(self.preds)

@@ -45,12 +45,7 @@ class ListScheduler:
         self.ev = ev
         n = len(ev.option_agents)
         self.n = n
-        preds = [{i for lst in ev.preds[k] for i, _a, _d in lst} for k in range(n)]
-        self.waiting = [len(p) for p in preds]
-        succ: list[list[int]] = [[] for _ in range(n)]
-        for k in range(n):
-            for i in sorted(preds[k]):
-                succ[i].append(k)
+        self.waiting, succ = ev.enables()
         self.succ = succ
         least = [min(sum(d) for d in per) if per else 0.0 for per in ev.option_durations]
         self.tail = [0.0] * n

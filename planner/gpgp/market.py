@@ -483,12 +483,7 @@ def list_schedule(ev: Evaluator, allowed: Allowed | None = None, rule: str = "fi
     order); ties by brick order, so the result is a pure function of the view."""
     allowed = _allowed(ev, allowed)
     n = len(ev.option_agents)
-    waiting = [len({i for lst in ev.preds[k] for i, _a, _d in lst}) for k in range(n)]
-    succ: list[set[int]] = [set() for _ in range(n)]
-    for k in range(n):
-        for lst in ev.preds[k]:
-            for i, _a, _d in lst:
-                succ[i].add(k)
+    waiting, succ = ev.enables()
     ready = [k for k in range(n) if waiting[k] == 0]
     free = ev.start_free()
     ends: list = [None] * n
@@ -523,7 +518,7 @@ def list_schedule(ev: Evaluator, allowed: Allowed | None = None, rule: str = "fi
         choice[k] = o
         order.append(k)
         ready.remove(k)
-        for j in sorted(succ[k]):
+        for j in succ[k]:
             waiting[j] -= 1
             if waiting[j] == 0:
                 ready.append(j)
