@@ -419,6 +419,12 @@ class Runner:
                 break
             yield
         if not result.ok:
+            silence = self.link.silence_s(self.now)
+            if result.result is None and silence > self.link.heartbeat_timeout_s:
+                # no answer because nothing comes back at all: the link is what failed (the
+                # tick's own check may not have fired yet: a sped-up run's loss floor)
+                raise self.fail(f"link lost (nothing heard for {silence:.1f} s; {what} got "
+                                f"{result.describe()})", "link_lost")
             raise self.fail(f"{what} failed — {result.describe()}", "command_rejected")
         return result
 

@@ -234,6 +234,34 @@ def test_link_lost_mid_action_fails_naming_the_vehicle():
     assert any("link lost" in line for line in outcome.safe_state)
 
 
+class Unanswered:
+    def poll(self):
+        return CommandResult(21, "unknown", None, 4)
+
+
+def _await(silence_s: float):
+    from types import SimpleNamespace
+
+    from executive.runner import ActionFailed
+    link = SimpleNamespace(heartbeat_timeout_s=3.0, silence_s=lambda now: silence_s)
+    me = SimpleNamespace(link=link, now=100.0, id="uav2", current=None)
+    me.fail = lambda reason, kind: ActionFailed("uav2", "", reason, kind)
+    with pytest.raises(ActionFailed) as exc:
+        for _ in Runner.await_command(me, Unanswered(), "landing"):
+            pass
+    return exc.value
+
+
+def test_a_command_unanswered_on_a_silent_link_is_a_lost_link():
+    # a dead vehicle's landing command ran out of attempts before the tick's link check
+    # (whose floor is longer in a sped-up run): the failure says what really failed
+    lost = _await(10.5)
+    assert lost.kind == "link_lost"
+    assert lost.reason.startswith("link lost (nothing heard for 10.5 s; landing got ")
+    refused = _await(0.2)              # the link is up: the vehicle did not answer this one
+    assert refused.kind == "command_rejected" and refused.reason.startswith("landing failed")
+
+
 def test_log_lines_and_summary(tmp_path):
     a1 = act("uav1", "GP", "B1", 0, 10)
     a2 = act("uav1", "PD", "B1", 10, 20, after=(a1.id,))
