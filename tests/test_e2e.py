@@ -15,6 +15,10 @@ from executive.demo import fly_in_mock
 from sitl_mock import Faults
 
 SPEEDUP = 10.0
+# the tests that judge flight fidelity (executed / planned within 0.9-1.1) fly at the demo's
+# default 5x: at 10x on the 2-core CI machine the setpoint ticks' lateness alone took the
+# paper_mission1 zone plan to 1.106 (5x: 1.068), a limit of the machine, not of the plan
+FIDELITY_SPEEDUP = 5.0
 AGENTS = Path(__file__).resolve().parent.parent / "configs" / "agents"
 
 
@@ -66,8 +70,8 @@ def test_mortar_demo_builds_paper_mission1_in_px4_flavour(tmp_path, capsys):
     from mortar.cli import main
 
     out = tmp_path / "demo"
-    code = main(["demo", "-o", str(out), "--speedup", str(SPEEDUP), "--flavour", "px4",
-                 "--quiet"])
+    code = main(["demo", "-o", str(out), "--speedup", str(FIDELITY_SPEEDUP),
+                 "--flavour", "px4", "--quiet"])
     text = capsys.readouterr().out
     assert code == 0, text
     assert "demo OK: the wall is right" in text and "bricks placed: 11/11" in text
@@ -88,8 +92,8 @@ def test_paper_mission1_is_built_in_ardupilot_flavour(mission, plan, tmp_path):
     from executive.log import read_log
     from sitl_mock import Realism
 
-    result = fly_in_mock(mission, plan, tmp_path, SPEEDUP, "ardupilot", progress=False,
-                         say=quiet, realism=Realism(seed=3))
+    result = fly_in_mock(mission, plan, tmp_path, FIDELITY_SPEEDUP, "ardupilot",
+                         progress=False, say=quiet, realism=Realism(seed=3))
     check_wall(result, plan)
     assert (tmp_path / "execution.jsonl").stat().st_size > 0
     assert (tmp_path / "gantt-executed.png").exists()
